@@ -1,0 +1,105 @@
+"""The recorded feature log: one JSON line per feature frame after a header line.
+
+Line 1 is a :class:`FeatureLogHeader` (robot, demonstration, rate, feature specs);
+every other line is a :class:`FeatureFrame` whose ``values`` name only features from
+the header. The feature service writes these; ``apprentice segment`` reads them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+from protocol.errors import ProtocolError
+from protocol.messages import FeatureFrame, FeatureLogHeader, decode, encode
+
+
+class FeatureLogError(ProtocolError):
+    """A feature log line that does not parse; ``line`` is its 1-based number."""
+
+    def __init__(self, path: Path | str, line: int, message: str) -> None:
+        super().__init__(f"{path}:{line}: {message}")
+        self.path = str(path)
+        self.line = line
+
+
+@dataclass
+class FeatureLog:
+    """A whole feature log in memory."""
+
+    header: FeatureLogHeader
+    frames: list[FeatureFrame]
+
+
+def write_header(out: IO[bytes], header: FeatureLogHeader) -> None:
+    """Write the header line."""
+    out.write(encode(header) + b"\n")
+
+
+def write_frame(out: IO[bytes], frame: FeatureFrame) -> None:
+    """Write one frame line."""
+    out.write(encode(frame) + b"\n")
+
+
+def write_log(path: Path | str, header: FeatureLogHeader, frames: Iterable[FeatureFrame]) -> None:
+    """Write a whole log to ``path``."""
+    with open(path, "wb") as out:
+        write_header(out, header)
+        for frame in frames:
+            write_frame(out, frame)
+
+
+def iter_log(path: Path | str) -> tuple[FeatureLogHeader, Iterator[FeatureFrame]]:
+    """The header of the log at ``path`` and an iterator over its frames, checked line by line.
+
+    Raises :class:`FeatureLogError` with the line number of the first bad line: not
+    JSON, not the expected message, a feature missing from the header, or time going back.
+    """
+    handle = open(path, "rb")  # noqa: SIM115 - closed by the frame iterator
+    first = handle.readline()
+    if not first.strip():
+        handle.close()
+        raise FeatureLogError(path, 1, "empty file: expected a feature-log header line")
+    try:
+        header = decode(first, FeatureLogHeader)
+    except ProtocolError as exc:
+        handle.close()
+        raise FeatureLogError(path, 1, f"expected a feature-log header: {exc}") from None
+    return header, _frames(path, handle, header)
+
+
+def _frames(
+    path: Path | str, handle: IO[bytes], header: FeatureLogHeader
+) -> Iterator[FeatureFrame]:
+    names = {spec.name for spec in header.features}
+    last_t = -1.0
+    with handle:
+        for number, line in enumerate(handle, start=2):
+            if not line.strip():
+                continue
+            try:
+                frame = decode(line, FeatureFrame)
+            except ProtocolError as exc:
+                raise FeatureLogError(path, number, str(exc)) from None
+            unknown = set(frame.values) - names
+            if unknown:
+                raise FeatureLogError(
+                    path,
+                    number,
+                    f"feature(s) {', '.join(sorted(unknown))} not in the header "
+                    f"(expected {', '.join(sorted(names))})",
+                )
+            if frame.t <= last_t:
+                raise FeatureLogError(
+                    path, number, f"time {frame.t} is not after the previous frame's {last_t}"
+                )
+            last_t = frame.t
+            yield frame
+
+
+def read_log(path: Path | str) -> FeatureLog:
+    """Read and check a whole log (see :func:`iter_log`)."""
+    header, frames = iter_log(path)
+    return FeatureLog(header=header, frames=list(frames))

@@ -1,0 +1,195 @@
+"""Every Zenoh key expression Apprentice uses, built and parsed in one place.
+
+All keys live under ``apprentice/@v1/<robot>/...``. The ``@v1`` chunk is a verbatim
+chunk: a future wire format can publish under ``@v2`` beside it and a ``*`` in a
+subscriber never matches across versions.
+
+Each key has a builder (``state_key("r1")``) and a parser (``parse_state_key(key)``)
+that returns the robot id, or raises :class:`KeyError_` naming the expected form.
+Builders accept ``"*"`` as the robot, for subscribers that serve every robot.
+"""
+
+from __future__ import annotations
+
+import re
+
+from protocol.errors import KeyError_
+
+PREFIX = "apprentice/@v1"
+
+ROBOT_ID_RE = re.compile(r"^[a-z0-9][a-z0-9_-]{0,31}$")
+SERVICE_RE = ROBOT_ID_RE
+
+#: Teacher commands, each a queryable under ``<robot>/cmd/<name>``.
+COMMANDS = ("waypoints", "stop", "gripper", "demo", "features")
+
+#: Services that declare a liveliness token under ``<robot>/alive/<service>``.
+SERVICES = ("robot", "features", "segmenter", "mirror", "console")
+
+ANY_ROBOT = "*"
+
+
+def validate_robot(robot: str, *, wildcard: bool = False) -> str:
+    """Return ``robot`` if it is a valid robot id (or ``*`` when ``wildcard``)."""
+    if wildcard and robot == ANY_ROBOT:
+        return robot
+    if not isinstance(robot, str) or not ROBOT_ID_RE.match(robot):
+        raise KeyError_(
+            f"invalid robot id {robot!r}: expected 1-32 characters of a-z, 0-9, '_' or '-', "
+            "starting with a letter or digit" + (" (or '*' for every robot)" if wildcard else "")
+        )
+    return robot
+
+
+def _build(robot: str, *suffix: str) -> str:
+    return "/".join((PREFIX, validate_robot(robot, wildcard=True), *suffix))
+
+
+def _parse(key: str, *suffix: str) -> str:
+    """Return the robot chunk of ``key`` if it reads ``PREFIX/<robot>/<suffix...>``."""
+    expected = "/".join((PREFIX, "<robot>", *suffix))
+    parts = str(key).split("/")
+    head = PREFIX.split("/")
+    if len(parts) != len(head) + 1 + len(suffix) or parts[: len(head)] != head:
+        raise KeyError_(f"key {key!r} does not have the form {expected!r}")
+    if tuple(parts[len(head) + 1 :]) != suffix:
+        raise KeyError_(f"key {key!r} does not have the form {expected!r}")
+    try:
+        return validate_robot(parts[len(head)])
+    except KeyError_ as exc:
+        raise KeyError_(f"key {key!r}: {exc}") from None
+
+
+def state_key(robot: str) -> str:
+    """Robot pose, velocity, gripper and navigation state (published at 20 Hz)."""
+    return _build(robot, "state")
+
+
+def parse_state_key(key: str) -> str:
+    """Robot id of a :func:`state_key`."""
+    return _parse(key, "state")
+
+
+def scan_key(robot: str) -> str:
+    """Laser range scan (10 Hz)."""
+    return _build(robot, "scan")
+
+
+def parse_scan_key(key: str) -> str:
+    """Robot id of a :func:`scan_key`."""
+    return _parse(key, "scan")
+
+
+def detections_key(robot: str) -> str:
+    """Colored objects the camera model sees (10 Hz)."""
+    return _build(robot, "detections")
+
+
+def parse_detections_key(key: str) -> str:
+    """Robot id of a :func:`detections_key`."""
+    return _parse(key, "detections")
+
+
+def map_key(robot: str) -> str:
+    """Queryable answering the world map (walls, obstacles, objects, bounds)."""
+    return _build(robot, "map")
+
+
+def parse_map_key(key: str) -> str:
+    """Robot id of a :func:`map_key`."""
+    return _parse(key, "map")
+
+
+def features_key(robot: str) -> str:
+    """Feature frames: one value-or-null per selected salient feature."""
+    return _build(robot, "features")
+
+
+def parse_features_key(key: str) -> str:
+    """Robot id of a :func:`features_key`."""
+    return _parse(key, "features")
+
+
+def feature_specs_key(robot: str) -> str:
+    """The announced feature selection (names, units, ranges), with history for late joiners."""
+    return _build(robot, "feature-specs")
+
+
+def parse_feature_specs_key(key: str) -> str:
+    """Robot id of a :func:`feature_specs_key`."""
+    return _parse(key, "feature-specs")
+
+
+def candidates_key(robot: str) -> str:
+    """Per-feature candidate points found by the segmenter."""
+    return _build(robot, "candidates")
+
+
+def parse_candidates_key(key: str) -> str:
+    """Robot id of a :func:`candidates_key`."""
+    return _parse(key, "candidates")
+
+
+def boundaries_key(robot: str) -> str:
+    """Fused behavior boundaries (advanced publisher with history)."""
+    return _build(robot, "boundaries")
+
+
+def parse_boundaries_key(key: str) -> str:
+    """Robot id of a :func:`boundaries_key`."""
+    return _parse(key, "boundaries")
+
+
+def demo_key(robot: str) -> str:
+    """Demonstration lifecycle: started, ended, segmentation summary."""
+    return _build(robot, "demo")
+
+
+def parse_demo_key(key: str) -> str:
+    """Robot id of a :func:`demo_key`."""
+    return _parse(key, "demo")
+
+
+def cmd_key(robot: str, command: str) -> str:
+    """Queryable for one teacher command; ``command`` is one of :data:`COMMANDS`."""
+    if command not in COMMANDS:
+        raise KeyError_(f"unknown command {command!r}: expected one of {', '.join(COMMANDS)}")
+    return _build(robot, "cmd", command)
+
+
+def parse_cmd_key(key: str) -> tuple[str, str]:
+    """``(robot, command)`` of a :func:`cmd_key`."""
+    parts = str(key).split("/")
+    if len(parts) < 2 or parts[-1] not in COMMANDS:
+        raise KeyError_(
+            f"key {key!r} does not have the form {PREFIX}/<robot>/cmd/<command> "
+            f"with <command> one of {', '.join(COMMANDS)}"
+        )
+    return _parse("/".join(parts[:-1]), "cmd"), parts[-1]
+
+
+def alive_key(robot: str, service: str = "*") -> str:
+    """Liveliness token of ``service`` for ``robot`` (``*`` for every service)."""
+    if service != "*" and service not in SERVICES:
+        raise KeyError_(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
+    return _build(robot, "alive", service)
+
+
+def parse_alive_key(key: str) -> tuple[str, str]:
+    """``(robot, service)`` of an :func:`alive_key`."""
+    parts = str(key).split("/")
+    if len(parts) < 2 or parts[-1] not in SERVICES:
+        raise KeyError_(
+            f"key {key!r} does not have the form {PREFIX}/<robot>/alive/<service> "
+            f"with <service> one of {', '.join(SERVICES)}"
+        )
+    return _parse("/".join(parts[:-1]), "alive"), parts[-1]
+
+
+def robot_of(key: str) -> str:
+    """The robot chunk of any Apprentice key (for routing in ``*`` subscribers)."""
+    parts = str(key).split("/")
+    head = PREFIX.split("/")
+    if len(parts) <= len(head) or parts[: len(head)] != head:
+        raise KeyError_(f"key {key!r} does not start with {PREFIX}/<robot>/")
+    return validate_robot(parts[len(head)])

@@ -1,0 +1,443 @@
+"""Every message on the Apprentice bus, one tagged ``msgspec.Struct`` each.
+
+Payloads are JSON (encoding ``application/json``) so any Zenoh client can read them.
+Each struct carries a ``type`` tag; decoding checks it, so a command sent to the wrong
+key is rejected instead of being misread. Times are simulation seconds.
+
+Use :func:`encode` and :func:`decode`; a bad payload raises :class:`ProtocolError`
+naming the field that failed (``$.points[0].x``).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Final, Literal, TypeVar, get_args
+
+import msgspec
+from msgspec import Meta, Struct
+
+from protocol.errors import ProtocolError
+
+#: Biggest payload any decoder accepts, before parsing (a full scan is ~4 KiB).
+MAX_PAYLOAD_BYTES = 1 << 20
+
+# A finite float. The bounds reject inf (JSON 1e999 decodes to inf) and NaN, which fails
+# every comparison; nothing in a simulated room is a billion metres or seconds away.
+Finite = Annotated[float, Meta(ge=-1e9, le=1e9)]
+NonNegative = Annotated[float, Meta(ge=0.0, le=1e9)]
+Name = Annotated[str, Meta(min_length=1, max_length=64)]
+Text = Annotated[str, Meta(max_length=2048)]
+Count = Annotated[int, Meta(ge=0)]
+
+MAX_POINTS = 256
+MAX_BEAMS = 1081
+MAX_OBJECTS = 64
+MAX_FEATURES = 64
+MAX_MAP_ITEMS = 4096
+MAX_LIST = 10_000
+
+
+class Message(Struct, tag_field="type", forbid_unknown_fields=False, omit_defaults=False):
+    """Base of every tagged message; subclasses set ``tag=``."""
+
+
+# --- geometry ---------------------------------------------------------------------------
+
+
+class Point(Struct, frozen=True):
+    """A map location in metres (world frame)."""
+
+    x: Finite
+    y: Finite
+
+
+class Pose2D(Struct, frozen=True):
+    """Planar pose: position in metres, heading ``theta`` in radians (counter-clockwise)."""
+
+    x: Finite
+    y: Finite
+    theta: Finite
+
+
+# --- robot service ----------------------------------------------------------------------
+
+
+class GripperState(Struct, frozen=True):
+    """Paddles open or closed, lift raised or lowered, and the box held (object id) if any."""
+
+    open: bool = True
+    raised: bool = False
+    holding: Name | None = None
+
+
+NavStatus = Literal["idle", "driving", "blocked"]
+
+
+class RobotState(Message, tag="state"):
+    """Pose, velocity, gripper and navigation state of one robot (20 Hz).
+
+    ``waypoints`` are the pending map locations, ``path`` the planned trajectory still
+    to drive; ``tasks_done`` counts queued tasks (waypoints, queued gripper actions)
+    completed since the service started, ``tasks_pending`` those still queued.
+    """
+
+    robot: Name
+    t: NonNegative
+    pose: Pose2D
+    v: Finite
+    omega: Finite
+    gripper: GripperState
+    nav: NavStatus = "idle"
+    waypoints: Annotated[list[Point], Meta(max_length=MAX_POINTS)] = []
+    path: Annotated[list[Point], Meta(max_length=MAX_LIST)] = []
+    tasks_done: Count = 0
+    tasks_pending: Count = 0
+
+
+class Scan(Message, tag="scan"):
+    """Laser ranges from ``angle_min`` (radians, robot frame) in steps of ``angle_increment``.
+
+    A beam that hits nothing within ``range_max`` reads exactly ``range_max``.
+    """
+
+    robot: Name
+    t: NonNegative
+    angle_min: Finite
+    angle_increment: Finite
+    range_max: NonNegative
+    ranges: Annotated[list[NonNegative], Meta(max_length=MAX_BEAMS)]
+
+
+class Detection(Struct, frozen=True):
+    """One colored object the camera model sees: bearing in radians (robot frame), metres."""
+
+    object_id: Name
+    color: Name
+    bearing: Finite
+    distance: NonNegative
+
+
+class Detections(Message, tag="detections"):
+    """Every object in view and not occluded at time ``t`` (10 Hz)."""
+
+    robot: Name
+    t: NonNegative
+    objects: Annotated[list[Detection], Meta(max_length=MAX_OBJECTS)] = []
+
+
+# --- teacher commands (queryables under <robot>/cmd/<name>) -------------------------------
+
+WaypointAction = Literal["append", "replace", "clear"]
+GripperAction = Literal["open", "close", "lift", "lower"]
+DemoAction = Literal["start", "stop"]
+
+
+class WaypointsCommand(Message, tag="waypoints"):
+    """Append to, replace or clear the robot's waypoint queue."""
+
+    action: WaypointAction
+    points: Annotated[list[Point], Meta(max_length=MAX_POINTS)] = []
+
+
+class StopCommand(Message, tag="stop"):
+    """Stop now and drop every pending waypoint."""
+
+
+class GripperCommand(Message, tag="gripper"):
+    """Open, close, lift or lower the gripper.
+
+    ``queued`` runs the action after the waypoints already queued, in order, instead of
+    now: a scripted teacher can send a whole pick-and-place up front and its timing in
+    simulation time no longer depends on how fast commands cross the network.
+    """
+
+    action: GripperAction
+    queued: bool = False
+
+
+class DemoCommand(Message, tag="demo"):
+    """Start or stop a demonstration; ``start`` may name the salient features to record."""
+
+    action: DemoAction
+    features: Annotated[list[Name], Meta(max_length=MAX_FEATURES)] | None = None
+    name: Annotated[str, Meta(max_length=64)] = ""
+
+
+class FeaturesCommand(Message, tag="features"):
+    """Choose the salient features (only between demonstrations)."""
+
+    select: Annotated[list[Name], Meta(min_length=1, max_length=MAX_FEATURES)]
+
+
+class CommandReply(Message, tag="reply"):
+    """Answer to every command: ``accepted`` or the ``reason`` it was refused."""
+
+    accepted: bool
+    reason: Text = ""
+    demo: Name | None = None
+
+
+# --- world map (queryable) -------------------------------------------------------------------
+
+
+class Bounds(Struct, frozen=True):
+    """Axis-aligned rectangle the robot may drive in, metres."""
+
+    xmin: Finite
+    ymin: Finite
+    xmax: Finite
+    ymax: Finite
+
+
+class Wall(Struct, frozen=True):
+    """A wall as a segment from (x1, y1) to (x2, y2) with a thickness, metres."""
+
+    x1: Finite
+    y1: Finite
+    x2: Finite
+    y2: Finite
+    thickness: NonNegative = 0.1
+
+
+class Obstacle(Struct, frozen=True):
+    """A round obstacle (a column), metres."""
+
+    x: Finite
+    y: Finite
+    radius: NonNegative
+
+
+class MapObject(Struct, frozen=True):
+    """A colored box that can be seen and carried; its position when the map was made."""
+
+    object_id: Name
+    color: Name
+    x: Finite
+    y: Finite
+    size: NonNegative
+
+
+class WorldMap(Message, tag="map"):
+    """Everything the console, mirror and planner need to know about a world."""
+
+    robot: Name
+    world: Name
+    bounds: Bounds
+    start: Pose2D
+    walls: Annotated[list[Wall], Meta(max_length=MAX_MAP_ITEMS)] = []
+    obstacles: Annotated[list[Obstacle], Meta(max_length=MAX_MAP_ITEMS)] = []
+    objects: Annotated[list[MapObject], Meta(max_length=MAX_OBJECTS)] = []
+
+
+# --- features --------------------------------------------------------------------------------
+
+
+class FeatureSpec(Struct, frozen=True):
+    """A salient feature: its unit and the range ``[low, high]`` used to normalize it."""
+
+    name: Name
+    unit: Annotated[str, Meta(max_length=16)]
+    low: Finite
+    high: Finite
+    description: Text = ""
+
+    def __post_init__(self) -> None:
+        if not self.high > self.low:
+            raise ValueError(
+                f"feature {self.name!r}: range high {self.high} must exceed low {self.low}"
+            )
+
+
+class FeatureSpecs(Message, tag="feature-specs"):
+    """The feature service's announcement: what can be selected and what is selected."""
+
+    robot: Name
+    rate: Annotated[float, Meta(gt=0.0, le=1000.0)]
+    selected: Annotated[list[FeatureSpec], Meta(max_length=MAX_FEATURES)]
+    available: Annotated[list[FeatureSpec], Meta(max_length=MAX_FEATURES)] = []
+    demo: Name | None = None
+
+
+class FeatureFrame(Message, tag="frame"):
+    """One sample of every selected feature at sim time ``t``; ``None`` is "no valid data".
+
+    ``seq`` counts frames of one feature-service run; ``demo`` is set while a
+    demonstration is being recorded.
+    """
+
+    robot: Name
+    t: NonNegative
+    seq: Count
+    values: Annotated[dict[Name, Finite | None], Meta(max_length=MAX_FEATURES)]
+    demo: Name | None = None
+
+
+# --- segmentation ----------------------------------------------------------------------------
+
+CandidateKind = Literal["peak", "appear", "disappear"]
+
+
+class Candidate(Message, tag="candidate"):
+    """A point where one feature's sequence changes: a cost peak or a validity edge."""
+
+    robot: Name
+    demo: Name
+    feature: Name
+    t: NonNegative
+    kind: CandidateKind
+    cost: NonNegative = 0.0
+
+
+class CandidateRef(Struct, frozen=True):
+    """The part of a candidate a boundary cites."""
+
+    feature: Name
+    t: NonNegative
+    kind: CandidateKind
+
+
+class Boundary(Message, tag="boundary"):
+    """A behavior boundary: candidates of enough different features agree around ``t``.
+
+    ``index`` numbers the boundaries of one demonstration from 1; ``quorum`` is how many
+    features had to agree (it drops where fewer features held valid data); ``score`` is in
+    [0, 1], higher when more features agree more tightly.
+    """
+
+    robot: Name
+    demo: Name
+    index: Annotated[int, Meta(ge=1)]
+    t: NonNegative
+    features: Annotated[list[Name], Meta(max_length=MAX_FEATURES)]
+    candidates: Annotated[list[CandidateRef], Meta(max_length=MAX_LIST)]
+    score: Annotated[float, Meta(ge=0.0, le=1.0)]
+    quorum: Annotated[int, Meta(ge=1)]
+
+
+class Segment(Struct, frozen=True):
+    """The stretch between two boundaries (or a boundary and the demonstration's end)."""
+
+    index: Annotated[int, Meta(ge=1)]
+    t_start: NonNegative
+    t_end: NonNegative
+    features: Annotated[list[Name], Meta(max_length=MAX_FEATURES)] = []
+
+
+class SegmenterParams(Struct, frozen=True):
+    """The parameters a segmentation ran with (the paper's values are the defaults)."""
+
+    window: Annotated[int, Meta(ge=2, le=1000)] = 5
+    tolerance: Annotated[float, Meta(gt=0.0, le=1000.0)] = 4.0
+    min_agree: Annotated[int, Meta(ge=1, le=MAX_FEATURES)] = 2
+
+
+class DemoStarted(Message, tag="demo-started"):
+    """A demonstration began at sim time ``t`` recording ``features`` at ``rate`` Hz."""
+
+    robot: Name
+    demo: Name
+    t: NonNegative
+    rate: Annotated[float, Meta(gt=0.0, le=1000.0)]
+    features: Annotated[list[FeatureSpec], Meta(max_length=MAX_FEATURES)]
+    name: Annotated[str, Meta(max_length=64)] = ""
+
+
+class DemoEnded(Message, tag="demo-ended"):
+    """A demonstration ended at sim time ``t`` after ``frames`` frames; ``log`` is its file."""
+
+    robot: Name
+    demo: Name
+    t: NonNegative
+    frames: Count
+    log: Text | None = None
+
+
+class DemoSummary(Message, tag="demo-summary"):
+    """The segmenter's account of a finished demonstration: its boundaries and segments."""
+
+    robot: Name
+    demo: Name
+    t_start: NonNegative
+    t_end: NonNegative
+    boundaries: Annotated[list[Boundary], Meta(max_length=MAX_LIST)]
+    segments: Annotated[list[Segment], Meta(max_length=MAX_LIST)]
+    params: SegmenterParams = SegmenterParams()
+
+
+DemoEvent = DemoStarted | DemoEnded | DemoSummary
+
+#: Tagged unions accepted on keys that carry more than one message type.
+AnyCommand = WaypointsCommand | StopCommand | GripperCommand | DemoCommand | FeaturesCommand
+
+# --- feature log (one JSON line each) ---------------------------------------------------------
+
+LOG_FORMAT: Final = "apprentice-feature-log"
+LOG_VERSION: Final = 1
+
+
+class FeatureLogHeader(Message, tag="feature-log"):
+    """First line of a recorded feature log; every following line is a :class:`FeatureFrame`."""
+
+    robot: Name
+    rate: Annotated[float, Meta(gt=0.0, le=1000.0)]
+    features: Annotated[list[FeatureSpec], Meta(min_length=1, max_length=MAX_FEATURES)]
+    demo: Name | None = None
+    format: Literal["apprentice-feature-log"] = "apprentice-feature-log"
+    version: Literal[1] = 1
+    name: Annotated[str, Meta(max_length=64)] = ""
+
+
+# --- codec -----------------------------------------------------------------------------------
+
+T = TypeVar("T")
+
+_encoder = msgspec.json.Encoder()
+
+
+def encode(message: Any) -> bytes:
+    """JSON bytes of a message (or any msgspec-encodable value)."""
+    return _encoder.encode(message)
+
+
+_decoders: dict[Any, msgspec.json.Decoder[Any]] = {}
+
+
+def _decoder(kind: Any) -> msgspec.json.Decoder[Any]:
+    # One decoder per type: building it compiles the schema, reusing it is ~free.
+    decoder = _decoders.get(kind)
+    if decoder is None:
+        decoder = _decoders[kind] = msgspec.json.Decoder(kind)
+    return decoder
+
+
+def decode(data: bytes | bytearray | memoryview | str, kind: type[T]) -> T:
+    """Decode ``data`` as ``kind`` (a message type or a union of them).
+
+    Raises :class:`ProtocolError` with the failing field for malformed JSON, a wrong
+    type, a value out of range (NaN, inf), an unknown or mismatched tag, or too long a list.
+    """
+    if isinstance(data, str):
+        data = data.encode()
+    if len(data) > MAX_PAYLOAD_BYTES:
+        raise ProtocolError(
+            f"payload of {len(data)} bytes exceeds the limit of {MAX_PAYLOAD_BYTES} bytes"
+        )
+    try:
+        return _decoder(kind).decode(data)  # type: ignore[no-any-return, unused-ignore]
+    except msgspec.ValidationError as exc:
+        text = str(exc)
+        field = text.rsplit("`", 2)[-2] if text.count("`") >= 2 else None
+        raise ProtocolError(f"invalid {_name(kind)}: {text}", field=field) from None
+    except msgspec.DecodeError as exc:
+        raise ProtocolError(f"malformed JSON for {_name(kind)}: {exc}") from None
+
+
+def _name(kind: Any) -> str:
+    members = get_args(kind)
+    if members:  # a union: name its members, "RobotState | Scan"
+        return " | ".join(_name(m) for m in members)
+    return str(getattr(kind, "__name__", kind))
+
+
+def to_builtins(message: Any) -> Any:
+    """Plain dicts and lists of a message, for printing or embedding."""
+    return msgspec.to_builtins(message)

@@ -1,0 +1,165 @@
+"""Zenoh session options shared by every service, the console and the tests.
+
+Every entry point accepts the same flags (``--mode``, ``--connect``, ``--listen``,
+``--no-multicast``, ``--zenoh-config``), each also readable from an environment
+variable (``APPRENTICE_ZENOH_MODE`` ...) so containers can be configured without
+changing their command. :func:`zenoh_config` turns them into a ``zenoh.Config``.
+
+Also here: :func:`request`, the one way to send a command and read its reply, and
+:func:`stop_event`, the SIGINT/SIGTERM flag every service loop checks.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import zenoh
+
+from protocol.errors import ApprenticeError, ProtocolError
+from protocol.messages import CommandReply, decode, encode
+
+ENV_PREFIX = "APPRENTICE_ZENOH_"
+JSON = zenoh.Encoding.APPLICATION_JSON
+
+
+@dataclass(frozen=True)
+class ZenohOptions:
+    """How to join the bus: peer or client, whom to connect to, where to listen."""
+
+    mode: Literal["peer", "client"] = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    multicast: bool = True
+    config_file: Path | None = None
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the shared Zenoh flags to ``parser`` (defaults come from the environment)."""
+    env = os.environ
+    group = parser.add_argument_group("zenoh", "how this process joins the Zenoh bus")
+    group.add_argument(
+        "--mode",
+        choices=("peer", "client"),
+        default=env.get(ENV_PREFIX + "MODE", "peer"),
+        help="peer (default) talks to other peers directly; client goes through a router "
+        f"[env {ENV_PREFIX}MODE]",
+    )
+    group.add_argument(
+        "--connect",
+        action="append",
+        metavar="ENDPOINT",
+        default=_env_list(ENV_PREFIX + "CONNECT"),
+        help="endpoint to connect to, e.g. tcp/127.0.0.1:7447; repeatable "
+        f"[env {ENV_PREFIX}CONNECT, comma-separated]",
+    )
+    group.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        default=_env_list(ENV_PREFIX + "LISTEN"),
+        help=f"endpoint to listen on, e.g. tcp/0.0.0.0:7447; repeatable [env {ENV_PREFIX}LISTEN]",
+    )
+    group.add_argument(
+        "--no-multicast",
+        action="store_true",
+        default=_env_flag(ENV_PREFIX + "NO_MULTICAST"),
+        help="turn off multicast scouting (use with --connect/--listen on networks "
+        f"without multicast) [env {ENV_PREFIX}NO_MULTICAST=1]",
+    )
+    group.add_argument(
+        "--zenoh-config",
+        type=Path,
+        metavar="FILE",
+        default=env.get(ENV_PREFIX + "CONFIG") or None,
+        help="a Zenoh JSON5 config file; the flags above are applied on top of it "
+        f"[env {ENV_PREFIX}CONFIG]",
+    )
+
+
+def options_from_args(args: argparse.Namespace) -> ZenohOptions:
+    """The :class:`ZenohOptions` that :func:`add_zenoh_arguments` parsed."""
+    return ZenohOptions(
+        mode=args.mode,
+        connect=tuple(args.connect or ()),
+        listen=tuple(args.listen or ()),
+        multicast=not args.no_multicast,
+        config_file=args.zenoh_config,
+    )
+
+
+def zenoh_config(options: ZenohOptions) -> zenoh.Config:
+    """A ``zenoh.Config`` for ``options``; a bad file or endpoint raises ApprenticeError."""
+    try:
+        if options.config_file is not None:
+            if not options.config_file.is_file():
+                raise ApprenticeError(f"Zenoh config file {options.config_file} does not exist")
+            conf = zenoh.Config.from_file(str(options.config_file))
+        else:
+            conf = zenoh.Config()
+        conf.insert_json5("mode", json.dumps(options.mode))
+        if options.connect:
+            conf.insert_json5("connect/endpoints", json.dumps(list(options.connect)))
+        if options.listen:
+            conf.insert_json5("listen/endpoints", json.dumps(list(options.listen)))
+        if not options.multicast:
+            conf.insert_json5("scouting/multicast/enabled", "false")
+        for path, value in options.extra.items():
+            conf.insert_json5(path, json.dumps(value))
+    except zenoh.ZError as exc:
+        raise ApprenticeError(f"invalid Zenoh configuration: {exc}") from None
+    return conf
+
+
+def open_session(options: ZenohOptions) -> zenoh.Session:
+    """Open a Zenoh session, turning Zenoh's error into one that says what to check."""
+    try:
+        return zenoh.open(zenoh_config(options))
+    except zenoh.ZError as exc:
+        where = ", ".join(options.listen or options.connect) or "default endpoints"
+        raise ApprenticeError(f"could not open a Zenoh session ({where}): {exc}") from None
+
+
+def request(
+    session: zenoh.Session, key: str, command: Any, *, timeout: float = 5.0
+) -> CommandReply:
+    """Send ``command`` to the queryable at ``key`` and return its :class:`CommandReply`.
+
+    No answer within ``timeout`` comes back as a refusal saying nobody served the key,
+    so a caller can show it like any other rejection.
+    """
+    replies = session.get(key, payload=encode(command), encoding=JSON, timeout=timeout)
+    for reply in replies:
+        payload = reply.ok.payload if reply.ok is not None else reply.err.payload  # type: ignore[union-attr]
+        try:
+            return decode(payload.to_bytes(), CommandReply)
+        except ProtocolError as exc:
+            return CommandReply(accepted=False, reason=f"unreadable reply from {key}: {exc}")
+    return CommandReply(
+        accepted=False, reason=f"no reply from {key} within {timeout:g} s: is that service running?"
+    )
+
+
+def stop_event() -> threading.Event:
+    """An event set by SIGINT or SIGTERM (installable only from the main thread)."""
+    event = threading.Event()
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: event.set())
+    return event
+
+
+def _env_list(name: str) -> list[str]:
+    value = os.environ.get(name, "")
+    return [item.strip() for item in value.split(",") if item.strip()]
+
+
+def _env_flag(name: str) -> bool:
+    return os.environ.get(name, "").strip().lower() in {"1", "true", "yes", "on"}

@@ -1,0 +1,1 @@
+"""Apprentice's processes: robot, features, segmenter, mirror, and the command line."""

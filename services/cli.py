@@ -1,0 +1,69 @@
+"""The ``apprentice`` command: one subcommand per process or tool.
+
+Each subcommand lives in its own module exposing ``main(argv) -> int``; the module is
+imported only when its subcommand runs, so ``apprentice segment`` never loads MuJoCo.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Sequence
+
+from protocol.errors import ApprenticeError
+
+#: name -> (module with main(argv), one-line help). Order is the order ``--help`` shows.
+SUBCOMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("services.demo.cli", "run the paper's four demonstrations headless and score them"),
+    "segment": ("services.segmenter.offline", "segment a recorded feature log offline"),
+    "robot": ("services.robot.cli", "run the MuJoCo robot service (world, laser, camera, gripper)"),
+    "features": ("services.features.cli", "run the feature service (the salient features)"),
+    "segmenter": ("services.segmenter.cli", "run the online segmenter service"),
+    "mirror": ("services.mirror.cli", "mirror a robot's run into the Rerun viewer"),
+    "watch": ("services.watch", "print boundary and demonstration events from the bus"),
+    "console": ("tui.cli", "open the Textual teaching console"),
+    "up": ("services.up", "start robot, features, segmenter and mirror on this machine"),
+}
+
+
+def usage() -> str:
+    """The top-level help text."""
+    width = max(len(name) for name in SUBCOMMANDS)
+    lines = [
+        "usage: apprentice <command> [options]",
+        "",
+        "Teach a simulated robot by demonstration and segment it into behaviors, online.",
+        "",
+        "commands:",
+        *(f"  {name:<{width}}  {text}" for name, (_, text) in SUBCOMMANDS.items()),
+        "",
+        "Run 'apprentice <command> --help' for a command's options.",
+    ]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Dispatch to a subcommand; errors we expect are printed, not traced back."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in {"-h", "--help", "help"}:
+        print(usage())
+        return 0 if args else 2
+    name, rest = args[0], args[1:]
+    if name not in SUBCOMMANDS:
+        print(
+            f"apprentice: unknown command {name!r}; expected one of {', '.join(SUBCOMMANDS)}",
+            file=sys.stderr,
+        )
+        return 2
+    module = importlib.import_module(SUBCOMMANDS[name][0])
+    try:
+        return int(module.main(rest) or 0)
+    except ApprenticeError as exc:
+        print(f"apprentice {name}: error: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
