@@ -23,6 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "watch": ("services.watch", "print boundary and demonstration events from the bus"),
     "console": ("tui.cli", "open the Textual teaching console"),
     "up": ("services.up", "start robot, features, segmenter and mirror on this machine"),
+    "health": ("services.health", "exit 0 when a service's liveliness token is on the bus"),
 }
 
 
