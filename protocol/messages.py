@@ -10,7 +10,7 @@ naming the field that failed (``$.points[0].x``).
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Final, Literal, TypeVar, get_args
+from typing import Annotated, Any, Final, Literal, TypeVar, get_args, overload
 
 import msgspec
 from msgspec import Meta, Struct
@@ -409,7 +409,11 @@ def _decoder(kind: Any) -> msgspec.json.Decoder[Any]:
     return decoder
 
 
-def decode(data: bytes | bytearray | memoryview | str, kind: type[T]) -> T:
+@overload
+def decode(data: bytes | bytearray | memoryview | str, kind: type[T]) -> T: ...
+@overload
+def decode(data: bytes | bytearray | memoryview | str, kind: Any) -> Any: ...
+def decode(data: bytes | bytearray | memoryview | str, kind: Any) -> Any:
     """Decode ``data`` as ``kind`` (a message type or a union of them).
 
     Raises :class:`ProtocolError` with the failing field for malformed JSON, a wrong
@@ -422,7 +426,7 @@ def decode(data: bytes | bytearray | memoryview | str, kind: type[T]) -> T:
             f"payload of {len(data)} bytes exceeds the limit of {MAX_PAYLOAD_BYTES} bytes"
         )
     try:
-        return _decoder(kind).decode(data)  # type: ignore[no-any-return, unused-ignore]
+        return _decoder(kind).decode(data)
     except msgspec.ValidationError as exc:
         text = str(exc)
         field = text.rsplit("`", 2)[-2] if text.count("`") >= 2 else None
