@@ -1,0 +1,141 @@
+"""The paper's four demonstrations as data: world, salient features, script, labels.
+
+A :class:`Scenario` says which world to load, which salient features the teacher
+selects, the teacher's whole command script (waypoints and gripper actions, all queued
+up front so their timing is fixed in simulation time), and the behavior label of each
+part of the demonstration. A part begins when its :data:`Trigger` fires while the
+script runs: either a named script step completes (:class:`Done`, read from
+``RobotState.tasks_done``) or the robot's pose enters a region (:class:`Enters`). The
+ground-truth boundaries are the simulation times at which those triggers fire, recorded
+by the teacher from the state stream.
+
+Waypoints name a world's places (``sim.worlds``) or give map coordinates. The
+geometry of each script was laid out against the world's map so that the events the
+paper describes happen (the hallway exit, the round obstacle passed on the left, three
+moments with two boxes in view); it was never adjusted to the segmenter's output.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Literal
+
+from protocol.errors import ApprenticeError
+
+GripAction = Literal["open", "close", "lift", "lower"]
+Where = str | tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Goto:
+    """Drive through ``points`` in order (one ``WaypointsCommand(append)``; one task each)."""
+
+    points: tuple[Where, ...]
+    name: str = ""
+
+
+@dataclass(frozen=True)
+class Grip:
+    """A gripper action queued after the waypoints before it (one task)."""
+
+    action: GripAction
+    name: str = ""
+
+
+Step = Goto | Grip
+
+
+@dataclass(frozen=True)
+class Done:
+    """Fires when the script step called ``step`` has completed (all its tasks done)."""
+
+    step: str
+
+
+@dataclass(frozen=True)
+class Enters:
+    """Fires when the robot's centre enters this axis-aligned region (None = unbounded)."""
+
+    xmin: float | None = None
+    xmax: float | None = None
+    ymin: float | None = None
+    ymax: float | None = None
+
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the point ``(x, y)`` lies in the region."""
+        return (
+            (self.xmin is None or x >= self.xmin)
+            and (self.xmax is None or x <= self.xmax)
+            and (self.ymin is None or y >= self.ymin)
+            and (self.ymax is None or y <= self.ymax)
+        )
+
+
+Trigger = Done | Enters
+
+
+@dataclass(frozen=True)
+class Part:
+    """One labeled stretch of the demonstration; ``begins`` is None only for the first."""
+
+    label: str
+    begins: Trigger | None = None
+    note: str = ""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One scripted demonstration (see the module docstring)."""
+
+    name: str
+    world: str
+    features: tuple[str, ...]
+    script: tuple[Step, ...]
+    parts: tuple[Part, ...]
+    description: str
+    expected: str
+    world_params: Mapping[str, float] = field(default_factory=dict)
+
+    def step_task_ends(self) -> dict[str, int]:
+        """For each named step, how many tasks are done when it completes."""
+        ends: dict[str, int] = {}
+        count = 0
+        for step in self.script:
+            count += len(step.points) if isinstance(step, Goto) else 1
+            if step.name:
+                ends[step.name] = count
+        return ends
+
+    def task_count(self) -> int:
+        """How many queued tasks the whole script is."""
+        return sum(len(s.points) if isinstance(s, Goto) else 1 for s in self.script)
+
+    def check(self) -> None:
+        """Raise if the scenario is inconsistent (a trigger naming no step, no first part)."""
+        names = self.step_task_ends()
+        if not self.parts or self.parts[0].begins is not None:
+            raise ApprenticeError(f"scenario {self.name!r}: the first part must have begins=None")
+        for part in self.parts[1:]:
+            if part.begins is None:
+                raise ApprenticeError(
+                    f"scenario {self.name!r}: part {part.label!r} needs a trigger"
+                )
+            if isinstance(part.begins, Done) and part.begins.step not in names:
+                raise ApprenticeError(
+                    f"scenario {self.name!r}: part {part.label!r} waits for step "
+                    f"{part.begins.step!r}, expected one of {', '.join(sorted(names))}"
+                )
+
+
+SCENARIOS: dict[str, Scenario] = {}
+
+
+def get(name: str) -> Scenario:
+    """The scenario called ``name``; an unknown name lists the valid ones."""
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise ApprenticeError(
+            f"unknown scenario {name!r}: expected one of {', '.join(SCENARIOS)} or 'all'"
+        ) from None

@@ -1,0 +1,423 @@
+"""The scripted teacher: drives one scenario over Zenoh exactly as the console would.
+
+It queries the map, starts a demonstration with the scenario's salient features
+(``cmd/demo``), queues the whole script (``cmd/waypoints`` appends and
+``cmd/gripper`` with ``queued=True``), watches the robot's state to record the ground
+truth (the sim time each part's trigger fires) and the path, waits until the robot
+has done every task and is idle, stops the demonstration and collects the boundaries
+and the segmenter's summary from the bus.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+import zenoh.ext
+
+from protocol import keys
+from protocol.errors import ApprenticeError, ProtocolError
+from protocol.messages import (
+    Boundary,
+    DemoCommand,
+    DemoEnded,
+    DemoEvent,
+    DemoStarted,
+    DemoSummary,
+    GripperCommand,
+    Point,
+    RobotState,
+    WaypointsCommand,
+    WorldMap,
+    decode,
+)
+from protocol.session import JSON, request
+from services.demo.scenarios import Done, Enters, Goto, Scenario, Where
+
+log = logging.getLogger("apprentice.demo")
+
+
+@dataclass(frozen=True)
+class Progress:
+    """What the teacher knows right now (for the progress line)."""
+
+    scenario: str
+    t: float
+    boundaries: int
+    tasks_done: int
+    tasks_total: int
+    label: str
+
+
+@dataclass(frozen=True)
+class TeacherConfig:
+    """How long to wait for things, in wall-clock seconds."""
+
+    robot: str = "r1"
+    discovery_timeout: float = 30.0
+    run_timeout: float = 900.0
+    summary_timeout: float = 30.0
+
+
+@dataclass
+class TruthEvent:
+    """A ground-truth boundary: the labeled behavior changes at sim time ``t``."""
+
+    t: float
+    before: str
+    after: str
+    trigger: str
+
+
+@dataclass
+class TeacherResult:
+    """Everything one scripted run produced."""
+
+    scenario: str
+    demo: str
+    t_start: float
+    t_end: float
+    truth: list[TruthEvent]
+    parts: list[tuple[str, float, float]]
+    path: list[tuple[float, float, float, float]]  # (t, x, y, theta)
+    boundaries: list[Boundary]
+    summary: DemoSummary | None
+    log_path: str | None
+    world_map: WorldMap
+    warnings: list[str] = field(default_factory=list)
+
+
+def resolve(where: Where, places: Mapping[str, Point]) -> Point:
+    """A map point for a place name or an ``(x, y)`` pair; unknown names list the valid ones."""
+    if isinstance(where, str):
+        if where not in places:
+            raise ApprenticeError(
+                f"unknown place {where!r}: expected one of {', '.join(sorted(places))}"
+            )
+        return places[where]
+    return Point(x=float(where[0]), y=float(where[1]))
+
+
+class _Bus:
+    """Subscriptions the teacher holds; callbacks only hand data over (never block)."""
+
+    def __init__(self, session: zenoh.Session, robot: str) -> None:
+        self.states: queue.Queue[RobotState] = queue.Queue()
+        self.lock = threading.Lock()
+        self.latest: RobotState | None = None
+        self.boundaries: dict[tuple[str, int], Boundary] = {}
+        self.events: list[DemoEvent] = []
+        self.changed = threading.Condition(self.lock)
+        self._subs: list[Any] = [
+            session.declare_subscriber(keys.state_key(robot), self._on_state),
+            zenoh.ext.declare_advanced_subscriber(
+                session,
+                keys.boundaries_key(robot),
+                self._on_boundary,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+            ),
+            zenoh.ext.declare_advanced_subscriber(
+                session,
+                keys.demo_key(robot),
+                self._on_demo,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+            ),
+        ]
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        try:
+            state = decode(sample.payload.to_bytes(), RobotState)
+        except ProtocolError as exc:
+            log.warning("dropped a state on %s: %s", sample.key_expr, exc)
+            return
+        with self.lock:
+            self.latest = state
+        self.states.put(state)
+
+    def _on_boundary(self, sample: zenoh.Sample) -> None:
+        try:
+            boundary = decode(sample.payload.to_bytes(), Boundary)
+        except ProtocolError as exc:
+            log.warning("dropped a boundary on %s: %s", sample.key_expr, exc)
+            return
+        with self.changed:
+            self.boundaries[(boundary.demo, boundary.index)] = boundary
+            self.changed.notify_all()
+
+    def _on_demo(self, sample: zenoh.Sample) -> None:
+        try:
+            event = decode(sample.payload.to_bytes(), DemoEvent)
+        except ProtocolError as exc:
+            log.warning("dropped a demo event on %s: %s", sample.key_expr, exc)
+            return
+        with self.changed:
+            self.events.append(event)
+            self.changed.notify_all()
+
+    def boundaries_of(self, demo: str) -> list[Boundary]:
+        """Boundaries of ``demo`` received so far, by index."""
+        with self.lock:
+            found = [b for (d, _), b in self.boundaries.items() if d == demo]
+        return sorted(found, key=lambda b: b.index)
+
+    def wait_event(self, kind: type, demo: str, timeout: float) -> DemoEvent | None:
+        """The first lifecycle event of type ``kind`` for ``demo``, or None after ``timeout``."""
+        deadline = time.monotonic() + timeout
+        with self.changed:
+            while True:
+                for event in self.events:
+                    if isinstance(event, kind) and event.demo == demo:
+                        return event
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self.changed.wait(min(left, 0.2))
+
+    def close(self) -> None:
+        """Undeclare every subscription."""
+        for sub in self._subs:
+            sub.undeclare()
+
+
+def query_map(session: zenoh.Session, robot: str, timeout: float) -> WorldMap:
+    """Ask the robot service for its map, retrying until it answers or ``timeout`` passes."""
+    deadline = time.monotonic() + timeout
+    last = "no reply"
+    while time.monotonic() < deadline:
+        for reply in session.get(keys.map_key(robot), timeout=2.0):
+            if reply.ok is None:
+                last = reply.err.payload.to_string() if reply.err else "error reply"
+                continue
+            try:
+                return decode(reply.ok.payload.to_bytes(), WorldMap)
+            except ProtocolError as exc:
+                last = str(exc)
+        time.sleep(0.1)
+    raise ApprenticeError(
+        f"the robot {robot!r} did not answer its map within {timeout:g} s: {last}"
+    )
+
+
+def wait_alive(
+    session: zenoh.Session, robot: str, services: tuple[str, ...], timeout: float
+) -> None:
+    """Wait until every service in ``services`` has its liveliness token on the bus."""
+    deadline = time.monotonic() + timeout
+    missing = set(services)
+    while time.monotonic() < deadline:
+        for reply in session.liveliness().get(keys.alive_key(robot, "*"), timeout=1.0):
+            if reply.ok is not None:
+                with contextlib.suppress(ApprenticeError):
+                    missing.discard(keys.parse_alive_key(str(reply.ok.key_expr))[1])
+        if not missing:
+            return
+        time.sleep(0.1)
+    raise ApprenticeError(
+        f"services not on the bus after {timeout:g} s: {', '.join(sorted(missing))} "
+        f"(robot {robot!r})"
+    )
+
+
+def _accept(session: zenoh.Session, robot: str, command: str, message: object) -> str | None:
+    reply = request(session, keys.cmd_key(robot, command), message)
+    if not reply.accepted:
+        raise ApprenticeError(f"the {command} command was refused: {reply.reason}")
+    return reply.demo
+
+
+class _Truth:
+    """Fires the scenario's part triggers, in order, from the state stream."""
+
+    def __init__(self, scenario: Scenario, base_tasks: int) -> None:
+        self.scenario = scenario
+        self.ends = scenario.step_task_ends()
+        self.base = base_tasks
+        self.next = 1
+        self.events: list[TruthEvent] = []
+
+    @property
+    def label(self) -> str:
+        return self.scenario.parts[self.next - 1].label
+
+    def feed(self, state: RobotState) -> None:
+        # One state can fire several triggers in a row (a step that ends where a region starts).
+        parts = self.scenario.parts
+        while self.next < len(parts):
+            trigger = parts[self.next].begins
+            if isinstance(trigger, Done):
+                fired = state.tasks_done - self.base >= self.ends[trigger.step]
+                what = f"step {trigger.step!r} done"
+            elif isinstance(trigger, Enters):
+                fired = trigger.contains(state.pose.x, state.pose.y)
+                what = "entered " + _region_text(trigger)
+            else:  # pragma: no cover - Scenario.check refuses this
+                raise ApprenticeError(f"part {parts[self.next].label!r} has no trigger")
+            if not fired:
+                return
+            self.events.append(
+                TruthEvent(state.t, parts[self.next - 1].label, parts[self.next].label, what)
+            )
+            self.next += 1
+
+
+def _region_text(region: Enters) -> str:
+    bits = []
+    for name in ("xmin", "xmax", "ymin", "ymax"):
+        value = getattr(region, name)
+        if value is not None:
+            bits.append(f"{name[0]} {'>=' if name.endswith('min') else '<='} {value:g}")
+    return " and ".join(bits) or "anywhere"
+
+
+def run_teacher(
+    session: zenoh.Session,
+    scenario: Scenario,
+    places: Mapping[str, Point],
+    config: TeacherConfig = TeacherConfig(),
+    progress: Callable[[Progress], None] | None = None,
+    stop: threading.Event | None = None,
+) -> TeacherResult:
+    """Run ``scenario`` against the services on ``session``'s bus and return what happened."""
+    scenario.check()
+    stop = stop or threading.Event()
+    robot = config.robot
+    bus = _Bus(session, robot)
+    warnings: list[str] = []
+    try:
+        world_map = query_map(session, robot, config.discovery_timeout)
+        wait_alive(session, robot, ("robot", "features", "segmenter"), config.discovery_timeout)
+        first = _first_state(bus, config.discovery_timeout)
+        truth = _Truth(scenario, first.tasks_done)
+        total = scenario.task_count()
+        demo = _accept(
+            session,
+            robot,
+            "demo",
+            DemoCommand(action="start", features=list(scenario.features), name=scenario.name),
+        )
+        if not demo:
+            raise ApprenticeError(
+                "the feature service accepted the demonstration but named no demo id"
+            )
+        started = bus.wait_event(DemoStarted, demo, config.discovery_timeout)
+        if not isinstance(started, DemoStarted):
+            raise ApprenticeError(
+                f"no DemoStarted for demo {demo!r} within {config.discovery_timeout:g} s"
+            )
+        _send_script(session, robot, scenario, places)
+        path: list[tuple[float, float, float, float]] = []
+        deadline = time.monotonic() + config.run_timeout
+        state = first
+        while True:
+            if stop.is_set():
+                raise ApprenticeError("interrupted")
+            if time.monotonic() > deadline:
+                raise ApprenticeError(
+                    f"scenario {scenario.name!r} did not finish within {config.run_timeout:g} s "
+                    f"(sim t={state.t:.1f}, tasks {state.tasks_done - truth.base}/{total})"
+                )
+            try:
+                state = bus.states.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            path.append((state.t, state.pose.x, state.pose.y, state.pose.theta))
+            truth.feed(state)
+            if progress is not None:
+                progress(
+                    Progress(
+                        scenario.name,
+                        state.t,
+                        len(bus.boundaries_of(demo)),
+                        state.tasks_done - truth.base,
+                        total,
+                        truth.label,
+                    )
+                )
+            if (
+                state.tasks_done - truth.base >= total
+                and state.tasks_pending == 0
+                and state.nav == "idle"
+            ):
+                break
+        if truth.next < len(scenario.parts):
+            warnings.append(
+                f"part {scenario.parts[truth.next].label!r} never began: its trigger did not fire"
+            )
+        _accept(session, robot, "demo", DemoCommand(action="stop"))
+        ended = bus.wait_event(DemoEnded, demo, config.summary_timeout)
+        summary = bus.wait_event(DemoSummary, demo, config.summary_timeout)
+        if not isinstance(ended, DemoEnded):
+            raise ApprenticeError(
+                f"no DemoEnded for demo {demo!r} within {config.summary_timeout:g} s"
+            )
+        if not isinstance(summary, DemoSummary):
+            warnings.append(
+                f"no DemoSummary from the segmenter within {config.summary_timeout:g} s"
+            )
+            summary = None
+        boundaries = bus.boundaries_of(demo)
+        if summary is not None and [b.index for b in summary.boundaries] != [
+            b.index for b in boundaries
+        ]:
+            warnings.append(
+                f"live boundaries {[b.index for b in boundaries]} differ from the summary's "
+                f"{[b.index for b in summary.boundaries]}; using the summary"
+            )
+            boundaries = list(summary.boundaries)
+        t_end = ended.t
+        spans = [truth.events[i].t for i in range(len(truth.events))]
+        starts = [started.t, *spans]
+        ends = [*spans, t_end]
+        parts = [(scenario.parts[i].label, starts[i], ends[i]) for i in range(len(starts))]
+        return TeacherResult(
+            scenario=scenario.name,
+            demo=demo,
+            t_start=started.t,
+            t_end=t_end,
+            truth=truth.events,
+            parts=parts,
+            path=path,
+            boundaries=boundaries,
+            summary=summary,
+            log_path=ended.log,
+            world_map=world_map,
+            warnings=warnings,
+        )
+    finally:
+        bus.close()
+
+
+def _first_state(bus: _Bus, timeout: float) -> RobotState:
+    try:
+        return bus.states.get(timeout=timeout)
+    except queue.Empty:
+        raise ApprenticeError(f"no robot state on the bus within {timeout:g} s") from None
+
+
+def _send_script(
+    session: zenoh.Session, robot: str, scenario: Scenario, places: Mapping[str, Point]
+) -> None:
+    for step in scenario.script:
+        if isinstance(step, Goto):
+            points = [resolve(where, places) for where in step.points]
+            _accept(session, robot, "waypoints", WaypointsCommand(action="append", points=points))
+        else:
+            _accept(session, robot, "gripper", GripperCommand(action=step.action, queued=True))
+
+
+__all__ = [
+    "JSON",
+    "Progress",
+    "TeacherConfig",
+    "TeacherResult",
+    "TruthEvent",
+    "resolve",
+    "run_teacher",
+]
