@@ -1,0 +1,416 @@
+"""The segmenter: one object that segments a demonstration streaming or in batch.
+
+``Segmenter(specs).push(frame)`` consumes one feature frame and returns what became
+certain with it; ``finish()`` ends the demonstration. ``run(frames)`` and
+``run_arrays(t, values)`` do the same over a whole recording with numpy. The per-feature
+pipeline is in :mod:`services.segmenter.pipeline`, fusion in
+:mod:`services.segmenter.fusion`; both modules document the algorithm exactly.
+
+Streaming and batch give identical candidates and boundaries (same floats, same
+order): every float is computed by the same operations in the same order in both.
+
+**Online certainty.** A feature's candidates are final up to just before its earliest
+still-possible peak (a rising cost plateau not yet closed, or samples whose cost is not
+yet known); validity edges can only come with later frames. Candidates are emitted in
+``(t, feature, kind)`` order once nothing can still sort before them. The cluster of the
+earliest pending candidate ``c0`` is decided once every candidate up to
+``c0.t + tolerance`` is emitted and a frame at or after that time has arrived. A
+boundary is therefore emitted no later than ``tolerance + window * period`` after its
+time, except while some feature's cost sits on an exactly flat plateau.
+
+Boundaries are numbered 1.. in time order; one Segmenter serves one demonstration.
+Memory grows by 8 bytes per frame (frame times, for the validity look-back).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import heapq
+from array import array
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.errors import ApprenticeError
+from protocol.messages import (
+    Boundary,
+    Candidate,
+    CandidateRef,
+    FeatureFrame,
+    FeatureSpec,
+    Segment,
+    SegmenterParams,
+)
+from services.segmenter import pipeline
+from services.segmenter.fusion import (
+    BoundaryPoint,
+    CandidatePoint,
+    Fuser,
+    Kind,
+    ValidityIndex,
+    fuse_batch,
+)
+
+__all__ = [
+    "BoundaryPoint",
+    "CandidatePoint",
+    "Result",
+    "Segmenter",
+    "SegmenterError",
+    "Update",
+    "boundary_message",
+    "candidate_message",
+    "segments_of",
+]
+
+_INF = float("inf")
+
+
+class SegmenterError(ApprenticeError):
+    """Bad parameters or a frame the segmenter cannot take (out of order, unknown feature)."""
+
+
+@dataclass(slots=True)
+class Update:
+    """What became certain with one frame: candidates and boundaries, in time order."""
+
+    candidates: list[CandidatePoint] = field(default_factory=list)
+    boundaries: list[BoundaryPoint] = field(default_factory=list)
+
+
+@dataclass(slots=True)
+class Result:
+    """A whole demonstration's candidates and boundaries, in time order."""
+
+    candidates: list[CandidatePoint] = field(default_factory=list)
+    boundaries: list[BoundaryPoint] = field(default_factory=list)
+
+
+class Segmenter:
+    """Segments one demonstration of the features ``specs`` (see the module docstring).
+
+    ``window`` samples per variance window, candidates of at least ``min_agree`` features
+    within ``tolerance`` seconds make a boundary. ``period`` (seconds between frames) is
+    only used for :attr:`latency_bound`; when None it is taken from the first two frames.
+    """
+
+    def __init__(
+        self,
+        specs: Sequence[FeatureSpec],
+        *,
+        window: int = 5,
+        tolerance: float = 4.0,
+        min_agree: int = 2,
+        period: float | None = None,
+    ) -> None:
+        self._specs = _check_specs(specs)
+        if isinstance(window, bool) or not isinstance(window, int) or window < 2:
+            raise SegmenterError(f"window must be an integer >= 2 samples, got {window!r}")
+        if not 0.0 < tolerance < _INF:
+            raise SegmenterError(
+                f"tolerance must be a positive number of seconds, got {tolerance!r}"
+            )
+        if isinstance(min_agree, bool) or not isinstance(min_agree, int) or min_agree < 1:
+            raise SegmenterError(f"min_agree must be an integer >= 1, got {min_agree!r}")
+        if period is not None and not 0.0 < period < _INF:
+            raise SegmenterError(f"period must be a positive number of seconds, got {period!r}")
+        self.window = window
+        self.tolerance = float(tolerance)
+        self.min_agree = min_agree
+        self._period = period
+        self._names = frozenset(spec.name for spec in self._specs)
+        # Streaming state.
+        self._times = array("d")
+        self._last_t = -_INF
+        self._raw: list[pipeline.RawCandidate] = []
+        self._waiting: list[tuple[float, str, str, float]] = []  # heap by (t, feature, kind)
+        runs = [(list[int](), list[int]()) for _ in self._specs]
+        self._streams = [
+            pipeline.feature_stream(spec.name, spec.low, spec.high, window, self._raw, run)
+            for spec, run in zip(self._specs, runs, strict=True)
+        ]
+        for stream in self._streams:
+            next(stream)
+        self._sends = [
+            (spec.name, s.send) for spec, s in zip(self._specs, self._streams, strict=True)
+        ]
+        self._fuser = Fuser(
+            len(self._specs), min_agree, self.tolerance, ValidityIndex(self._times, runs)
+        )
+        self._finished = False
+
+    @classmethod
+    def from_params(cls, specs: Sequence[FeatureSpec], params: SegmenterParams) -> Segmenter:
+        """A segmenter with the parameters of a :class:`SegmenterParams` message."""
+        return cls(
+            specs, window=params.window, tolerance=params.tolerance, min_agree=params.min_agree
+        )
+
+    @property
+    def specs(self) -> tuple[FeatureSpec, ...]:
+        """The monitored features."""
+        return self._specs
+
+    @property
+    def params(self) -> SegmenterParams:
+        """The parameters, as a message."""
+        return SegmenterParams(
+            window=self.window, tolerance=self.tolerance, min_agree=self.min_agree
+        )
+
+    @property
+    def period(self) -> float | None:
+        """Seconds between frames: given, or inferred from the first two frames."""
+        return self._period
+
+    @property
+    def latency_bound(self) -> float | None:
+        """Longest delay, in sim seconds, from a boundary's time to its emission (no plateau)."""
+        if self._period is None:
+            return None
+        return self.tolerance + self.window * self._period
+
+    # --- streaming ---------------------------------------------------------------------
+
+    def push(self, frame: FeatureFrame) -> Update:
+        """Consume the next frame; return the candidates and boundaries now certain."""
+        t = frame.t
+        if not t > self._last_t:
+            self._refuse(frame)
+        values = frame.values
+        if not values.keys() <= self._names:
+            raise SegmenterError(_unknown_message(t, values, self._names))
+        times = self._times
+        times.append(t)
+        n = len(times) - 1
+        self._last_t = t
+        bound = n + 1
+        for name, send in self._sends:
+            b = send(values.get(name))
+            if b < bound:
+                bound = b
+        if n == 1 and self._period is None:
+            self._period = t - times[0]
+        if not self._raw and not self._waiting and not self._fuser.pending:
+            return Update()
+        known_until = times[bound if bound > 0 else 0] if bound <= n else _INF
+        return self._advance(known_until, t)
+
+    def finish(self) -> Update:
+        """End the demonstration: close every feature's last run and flush everything."""
+        if self._finished:
+            raise SegmenterError("finish() called twice: a Segmenter serves one demonstration")
+        self._finished = True
+        for stream in self._streams:
+            with contextlib.suppress(StopIteration):
+                stream.throw(pipeline.Finish())
+        return self._advance(_INF, _INF)
+
+    def _advance(self, known_until: float, valid_until: float) -> Update:
+        times = self._times
+        waiting = self._waiting
+        for name, index, kind, cost in self._raw:
+            heapq.heappush(waiting, (times[index], name, kind, cost))
+        self._raw.clear()
+        update = Update()
+        fuser = self._fuser
+        while waiting and waiting[0][0] < known_until:
+            t, name, kind, cost = heapq.heappop(waiting)
+            cand = CandidatePoint(name, t, _kind(kind), cost)
+            update.candidates.append(cand)
+            fuser.add(cand)
+        fuser.decide(known_until, valid_until, update.boundaries)
+        return update
+
+    def _refuse(self, frame: FeatureFrame) -> None:
+        if self._finished:
+            raise SegmenterError("push() after finish(): a Segmenter serves one demonstration")
+        what = "duplicates" if frame.t == self._last_t else "is before"
+        raise SegmenterError(
+            f"frame at t={frame.t} {what} the previous frame at t={self._last_t}: "
+            "frames must come in strictly increasing time order"
+        )
+
+    # --- batch -------------------------------------------------------------------------
+
+    def run(self, frames: Iterable[FeatureFrame]) -> Result:
+        """Segment a whole demonstration in batch (same result as push-all-then-finish)."""
+        names = [spec.name for spec in self._specs]
+        columns: list[list[float]] = [[] for _ in names]
+        times: list[float] = []
+        last = -_INF
+        nan = float("nan")
+        for frame in frames:
+            if not frame.t > last:
+                what = "duplicates" if frame.t == last else "is before"
+                raise SegmenterError(
+                    f"frame at t={frame.t} {what} the previous frame at t={last}: "
+                    "frames must come in strictly increasing time order"
+                )
+            if not frame.values.keys() <= self._names:
+                raise SegmenterError(_unknown_message(frame.t, frame.values, self._names))
+            last = frame.t
+            times.append(frame.t)
+            for name, column in zip(names, columns, strict=True):
+                v = frame.values.get(name)
+                column.append(nan if v is None else v)
+        return self.run_arrays(
+            np.array(times, dtype=np.float64),
+            {
+                name: np.array(column, dtype=np.float64)
+                for name, column in zip(names, columns, strict=True)
+            },
+        )
+
+    def run_arrays(self, t: np.ndarray, values: Mapping[str, np.ndarray]) -> Result:
+        """Segment a demonstration given as arrays: frame times and one column per feature.
+
+        NaN (or any non-finite value) means no valid data; a feature left out of
+        ``values`` is invalid throughout. This is the fast path.
+        """
+        t = np.asarray(t, dtype=np.float64)
+        if t.ndim != 1:
+            raise SegmenterError(f"t must be a 1-D array of frame times, got shape {t.shape}")
+        if t.size and not np.all(np.isfinite(t)):
+            raise SegmenterError("t must hold finite frame times")
+        if t.size > 1:
+            steps = np.diff(t)
+            if not np.all(steps > 0):
+                k = int(np.flatnonzero(steps <= 0)[0]) + 1
+                raise SegmenterError(
+                    f"frame {k} at t={t[k]} is not after frame {k - 1} at t={t[k - 1]}: "
+                    "frame times must be strictly increasing"
+                )
+        unknown = set(values) - self._names
+        if unknown:
+            raise SegmenterError(
+                f"values for feature(s) {', '.join(sorted(unknown))} not monitored; "
+                f"expected some of: {', '.join(sorted(self._names))}"
+            )
+        n = t.size
+        specs = self._specs
+        valid = np.zeros((len(specs), n), dtype=bool)
+        parts_t, parts_f, parts_k, parts_c = [], [], [], []
+        # Rank of each feature by name: candidates sort by (t, feature name, kind).
+        rank = {name: r for r, name in enumerate(sorted(spec.name for spec in specs))}
+        by_rank = np.empty(len(specs), dtype=np.int64)
+        for f, spec in enumerate(specs):
+            column = values.get(spec.name)
+            if column is None:
+                continue
+            column = np.asarray(column, dtype=np.float64)
+            if column.shape != t.shape:
+                raise SegmenterError(
+                    f"values for {spec.name!r} have shape {column.shape}, expected {t.shape} like t"
+                )
+            found = pipeline.batch_candidates(column, spec.low, spec.high, self.window)
+            valid[f] = found.valid
+            parts_t.append(t[found.index])
+            parts_f.append(np.full(found.index.size, rank[spec.name], dtype=np.int64))
+            parts_k.append(found.kind)
+            parts_c.append(found.cost)
+        for f, spec in enumerate(specs):
+            by_rank[rank[spec.name]] = f
+        if not parts_t:
+            return Result()
+        cand_t = np.concatenate(parts_t)
+        cand_f = np.concatenate(parts_f)
+        cand_k = np.concatenate(parts_k)
+        cand_c = np.concatenate(parts_c)
+        order = np.lexsort((cand_k, cand_f, cand_t))
+        cand_t, cand_f, cand_k, cand_c = cand_t[order], cand_f[order], cand_k[order], cand_c[order]
+        names_by_rank = sorted(spec.name for spec in specs)
+        kinds: tuple[Kind, ...] = ("appear", "disappear", "peak")
+        candidates = [
+            CandidatePoint(names_by_rank[f], tt, kinds[k], c)
+            for f, tt, k, c in zip(
+                cand_f.tolist(), cand_t.tolist(), cand_k.tolist(), cand_c.tolist(), strict=True
+            )
+        ]
+        boundaries = fuse_batch(
+            candidates,
+            cand_t,
+            by_rank[cand_f],
+            t,
+            valid,
+            min_agree=self.min_agree,
+            tolerance=self.tolerance,
+        )
+        return Result(candidates=candidates, boundaries=boundaries)
+
+
+def _kind(kind: str) -> Kind:
+    if kind == "peak":
+        return "peak"
+    if kind == "appear":
+        return "appear"
+    return "disappear"
+
+
+def _check_specs(specs: Sequence[FeatureSpec]) -> tuple[FeatureSpec, ...]:
+    specs = tuple(specs)
+    if not specs:
+        raise SegmenterError("a Segmenter needs at least one feature spec, got none")
+    seen: set[str] = set()
+    for spec in specs:
+        if not isinstance(spec, FeatureSpec):
+            raise SegmenterError(f"expected FeatureSpec objects, got {type(spec).__name__}")
+        if spec.name in seen:
+            raise SegmenterError(f"feature {spec.name!r} is listed twice")
+        if not spec.high > spec.low:
+            raise SegmenterError(
+                f"feature {spec.name!r}: range high {spec.high} must exceed low {spec.low}"
+            )
+        seen.add(spec.name)
+    return specs
+
+
+def _unknown_message(t: float, values: Mapping[str, object], names: frozenset[str]) -> str:
+    unknown = sorted(set(values) - names)
+    return (
+        f"frame at t={t} has value(s) for feature(s) {', '.join(unknown)} not monitored; "
+        f"expected some of: {', '.join(sorted(names))}"
+    )
+
+
+# --- results as messages ----------------------------------------------------------------------
+
+
+def segments_of(boundaries: Sequence[BoundaryPoint], t_start: float, t_end: float) -> list[Segment]:
+    """The segments a demonstration from ``t_start`` to ``t_end`` splits into.
+
+    ``n`` boundaries give ``n + 1`` segments; a segment's ``features`` are those of the
+    boundary that opens it (none for the first).
+    """
+    if not t_end >= t_start:
+        raise SegmenterError(f"demonstration end {t_end} is before its start {t_start}")
+    segments: list[Segment] = []
+    start, features = t_start, list[str]()
+    for b in boundaries:
+        at = min(max(b.t, t_start), t_end)
+        segments.append(
+            Segment(index=len(segments) + 1, t_start=start, t_end=at, features=features)
+        )
+        start, features = at, list(b.features)
+    segments.append(Segment(index=len(segments) + 1, t_start=start, t_end=t_end, features=features))
+    return segments
+
+
+def boundary_message(robot: str, demo: str, b: BoundaryPoint) -> Boundary:
+    """The :class:`Boundary` message of a boundary."""
+    return Boundary(
+        robot=robot,
+        demo=demo,
+        index=b.index,
+        t=b.t,
+        features=list(b.features),
+        candidates=[CandidateRef(feature=c.feature, t=c.t, kind=c.kind) for c in b.candidates],
+        score=b.score,
+        quorum=b.quorum,
+    )
+
+
+def candidate_message(robot: str, demo: str, c: CandidatePoint) -> Candidate:
+    """The :class:`Candidate` message of a candidate."""
+    return Candidate(robot=robot, demo=demo, feature=c.feature, t=c.t, kind=c.kind, cost=c.cost)

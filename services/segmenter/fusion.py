@@ -1,0 +1,240 @@
+"""Fusion: per-feature candidates to behavior boundaries (one boundary per event).
+
+Candidates of every feature are ordered by ``(t, feature, kind)`` and taken greedily:
+
+- ``c0`` is the earliest pending candidate; its *cluster* is every pending candidate
+  with ``t`` in ``[c0.t, c0.t + tolerance]``.
+- The *quorum* is 1 when only one feature is monitored (no correlation), else
+  ``max(1, min(min_agree, n_valid))`` where ``n_valid`` counts the features with at
+  least one valid sample in ``[c0.t - tolerance, c0.t + tolerance]``: where fewer
+  features hold data, fewer must agree (the paper's one-wall stretches).
+- If the cluster holds candidates of at least ``quorum`` distinct features it becomes
+  one boundary and consumes the whole cluster; otherwise ``c0`` alone is dropped
+  (filtered) and the next pending candidate is tried.
+- The boundary's time is the mean, over the agreeing features in order of their first
+  candidate, of each feature's earliest candidate time in the cluster. Its score is
+  ``agreeing / max(n_valid, agreeing) * (1 - spread / tolerance)`` with ``spread`` the
+  range of those earliest times: 1 when every feature with data agrees at one instant,
+  lower when some stay silent or the agreement is loose.
+
+Because the cluster of ``c0`` is always every candidate from ``c0`` up to
+``c0.t + tolerance`` (earlier ones are already consumed or dropped), the decision for
+each candidate does not depend on history: :func:`fuse_batch` evaluates it for all
+candidates at once with numpy and walks only the boundaries, while :class:`Fuser`
+decides online as candidates arrive in order. Both build boundaries with
+:func:`make_boundary`, so their floats are identical.
+"""
+
+from __future__ import annotations
+
+from bisect import bisect_left, bisect_right
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+Kind = Literal["peak", "appear", "disappear"]
+
+
+@dataclass(frozen=True, slots=True)
+class CandidatePoint:
+    """A point where one feature's sequence changes: a cost peak or a validity edge."""
+
+    feature: str
+    t: float
+    kind: Kind
+    cost: float
+
+
+@dataclass(frozen=True, slots=True)
+class BoundaryPoint:
+    """A fused behavior boundary: ``index`` counts from 1 within one demonstration.
+
+    ``features`` are the agreeing features (in order of their first candidate),
+    ``candidates`` every candidate the boundary consumed, ``quorum`` how many features
+    had to agree, ``score`` in [0, 1] (see the module docstring).
+    """
+
+    index: int
+    t: float
+    features: tuple[str, ...]
+    candidates: tuple[CandidatePoint, ...]
+    score: float
+    quorum: int
+
+
+def quorum_for(n_valid: int, n_features: int, min_agree: int) -> int:
+    """How many distinct features must agree, given how many hold valid data."""
+    if n_features == 1:
+        return 1
+    return max(1, min(min_agree, n_valid))
+
+
+def make_boundary(
+    index: int, cluster: Sequence[CandidatePoint], n_valid: int, quorum: int, tolerance: float
+) -> BoundaryPoint:
+    """The boundary a cluster (time-ordered, enough features agreeing) becomes."""
+    earliest: dict[str, float] = {}
+    for cand in cluster:
+        if cand.feature not in earliest:
+            earliest[cand.feature] = cand.t
+    times = list(earliest.values())
+    total = 0.0
+    for t in times:
+        total += t
+    agreeing = len(times)
+    spread = max(times) - min(times)
+    score = agreeing / max(n_valid, agreeing) * (1.0 - spread / tolerance)
+    return BoundaryPoint(
+        index=index,
+        t=total / agreeing,
+        features=tuple(earliest),
+        candidates=tuple(cluster),
+        score=min(1.0, max(0.0, score)),
+        quorum=quorum,
+    )
+
+
+class ValidityIndex:
+    """Answers "does feature f hold a valid sample in [a, b]?" from frame times and runs.
+
+    ``times`` is every frame time so far (increasing); each feature's valid runs are two
+    lists of frame indices (start, end inclusive; end -1 while the run is open).
+    """
+
+    def __init__(self, times: Sequence[float], runs: Sequence[tuple[list[int], list[int]]]):
+        self._times = times
+        self._runs = runs
+
+    def count(self, a: float, b: float) -> int:
+        """Number of features with at least one valid sample whose time is in [a, b]."""
+        lo = bisect_left(self._times, a)
+        hi = bisect_right(self._times, b) - 1
+        if hi < lo:
+            return 0
+        n = 0
+        for starts, ends in self._runs:
+            k = bisect_right(starts, hi) - 1
+            if k >= 0 and (ends[k] == -1 or ends[k] >= lo):
+                n += 1
+        return n
+
+
+class Fuser:
+    """Online fusion: feed candidates in ``(t, feature, kind)`` order, decide when certain.
+
+    :meth:`decide` takes a *horizon*: every candidate earlier than it has been added, and
+    validity is known up to it. A cluster is decided only when it lies below the horizon,
+    so the result equals :func:`fuse_batch` on the whole sequence.
+    """
+
+    def __init__(
+        self, n_features: int, min_agree: int, tolerance: float, validity: ValidityIndex
+    ) -> None:
+        self._n_features = n_features
+        self._min_agree = min_agree
+        self._tolerance = tolerance
+        self._validity = validity
+        self._pending: deque[CandidatePoint] = deque()
+        self._count = 0
+
+    @property
+    def pending(self) -> int:
+        """Candidates not yet consumed or dropped."""
+        return len(self._pending)
+
+    def add(self, candidate: CandidatePoint) -> None:
+        """Queue a candidate; it must not sort before one already added."""
+        self._pending.append(candidate)
+
+    def decide(self, known_until: float, valid_until: float, out: list[BoundaryPoint]) -> None:
+        """Decide every cluster that is certain.
+
+        ``known_until``: all candidates with ``t < known_until`` have been added;
+        ``valid_until``: validity of every feature is known for ``t <= valid_until``.
+        New boundaries are appended to ``out``.
+        """
+        pending = self._pending
+        tolerance = self._tolerance
+        while pending:
+            c0 = pending[0]
+            end = c0.t + tolerance
+            if not (end < known_until and end <= valid_until):
+                return
+            cluster = []
+            features = set()
+            for cand in pending:
+                if cand.t > end:
+                    break
+                cluster.append(cand)
+                features.add(cand.feature)
+            n_valid = self._validity.count(c0.t - tolerance, end)
+            quorum = quorum_for(n_valid, self._n_features, self._min_agree)
+            if len(features) >= quorum:
+                self._count += 1
+                out.append(make_boundary(self._count, cluster, n_valid, quorum, tolerance))
+                for _ in cluster:
+                    pending.popleft()
+            else:
+                pending.popleft()
+
+
+def fuse_batch(
+    candidates: Sequence[CandidatePoint],
+    t: np.ndarray,
+    feature: np.ndarray,
+    frame_times: np.ndarray,
+    valid: np.ndarray,
+    *,
+    min_agree: int,
+    tolerance: float,
+) -> list[BoundaryPoint]:
+    """Fuse a whole demonstration's candidates at once.
+
+    ``candidates`` are sorted by ``(t, feature, kind)``; ``t`` and ``feature`` (an index
+    into the rows of ``valid``) are the same as arrays. ``valid`` is (features, frames).
+    """
+    k = len(candidates)
+    n_features = valid.shape[0]
+    if k == 0:
+        return []
+    end = t + tolerance
+    stop = np.searchsorted(t, end, side="right")  # cluster of p is [p, stop[p])
+    p_index = np.arange(k)
+    # Distinct features in each cluster, from per-feature cumulative counts.
+    distinct = np.zeros(k, dtype=np.int64)
+    for f in range(n_features):
+        cum = np.concatenate(([0], np.cumsum(feature == f)))
+        distinct += (cum[stop] - cum[p_index]) > 0
+    # n_valid for each candidate: features with a valid frame time in [t - tol, t + tol].
+    lo = np.searchsorted(frame_times, t - tolerance, side="left")
+    hi = np.searchsorted(frame_times, end, side="right")
+    n_valid = np.zeros(k, dtype=np.int64)
+    for f in range(n_features):
+        cum = np.concatenate(([0], np.cumsum(valid[f], dtype=np.int64)))
+        n_valid += (cum[hi] - cum[lo]) > 0
+    if n_features == 1:
+        quorum = np.ones(k, dtype=np.int64)
+    else:
+        quorum = np.maximum(1, np.minimum(min_agree, n_valid))
+    ok = distinct >= quorum
+    # next_ok[p]: the first p' >= p whose cluster becomes a boundary (k if none).
+    ok_at = np.flatnonzero(ok)
+    next_ok = np.searchsorted(ok_at, p_index, side="left")
+    boundaries: list[BoundaryPoint] = []
+    p = 0
+    stop_list = stop.tolist()
+    while True:
+        j = int(next_ok[p]) if p < k else ok_at.size
+        if j >= ok_at.size:
+            break
+        p = int(ok_at[j])
+        q = stop_list[p]
+        nv = int(n_valid[p])
+        boundaries.append(
+            make_boundary(len(boundaries) + 1, candidates[p:q], nv, int(quorum[p]), tolerance)
+        )
+        p = q
+    return boundaries

@@ -1,0 +1,256 @@
+"""One feature's sequence to candidate points (Algorithm 1 of Koenig & Matarić, made precise).
+
+For a feature with declared range ``[low, high]``, sampled once per frame:
+
+1. **normalize**: ``x = clip((v - low) / (high - low), 0, 1)``; a missing, null or
+   non-finite value is *invalid*.
+2. **cost**: at sample ``i`` whose ``window`` samples ``i-w+1 .. i`` all lie in one
+   unbroken valid run, ``c_i`` is their population variance; its time is the window
+   centre ``tau_i = t[i - (w-1)//2]``. No cost is computed across a gap.
+3. **threshold**: ``m_i`` is the mean of every cost of this feature so far in the
+   demonstration (``c_i`` included, across gaps); ``h_i = c_i if c_i >= m_i else 0``.
+4. **peaks**: within a run's cost sequence (values outside the run count as 0) a peak is
+   a maximal plateau ``h_a == ... == h_b > 0`` with ``h_{a-1} < h_a`` and
+   ``h_{b+1} < h_b``; its candidate sits at index ``(a+b)//2`` (time ``tau``), with the
+   plateau's cost. A run that ends (gap or end of demonstration) closes its last plateau.
+   **validity edges**: a frame ``k > 0`` valid after an invalid one is an ``appear``
+   candidate at ``t_k``; invalid after a valid one a ``disappear`` candidate (cost 0).
+
+The same arithmetic runs two ways, and gives the same floats bit for bit:
+:func:`batch_candidates` with numpy over whole arrays, and :func:`feature_stream`, a
+coroutine fed one value per frame with plain Python floats. Both compute the window
+mean as ``x_0 + x_1 + ... + x_{w-1}`` in index order divided by ``w``, the variance as
+the in-order sum of ``d*d`` (``d = x_k - mean``) divided by ``w``, and the running mean
+as a sequential running sum (``np.cumsum`` is sequential) divided by the count.
+Candidates here are raw tuples of sample indices; the core turns indices into times.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Generator
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Candidate kinds, in the order fusion sorts them (alphabetical, as their names).
+APPEAR, DISAPPEAR, PEAK = "appear", "disappear", "peak"
+KINDS = (APPEAR, DISAPPEAR, PEAK)
+
+_INF = float("inf")
+
+#: What :func:`feature_stream` appends: (feature, sample index of the candidate's time,
+#: kind, cost).
+RawCandidate = tuple[str, int, str, float]
+
+
+class Finish(Exception):
+    """Thrown into a :func:`feature_stream` coroutine: the demonstration ended."""
+
+
+def centre_offset(window: int) -> int:
+    """How many samples a cost's time lies before its window's last sample."""
+    return (window - 1) // 2
+
+
+# --- batch ---------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BatchCandidates:
+    """One feature's candidates over a whole demonstration, as parallel arrays.
+
+    ``index`` is the sample index of each candidate's time, ``kind`` an index into
+    :data:`KINDS`, ``cost`` its cost (0 for edges); ``valid`` is the per-sample validity.
+    """
+
+    index: np.ndarray
+    kind: np.ndarray
+    cost: np.ndarray
+    valid: np.ndarray
+
+
+def batch_costs(values: np.ndarray, low: float, high: float, window: int) -> np.ndarray:
+    """Per-sample cost ``c_i`` of one feature (NaN where no full valid window ends at i)."""
+    n = values.shape[0]
+    w = window
+    cost = np.full(n, np.nan)
+    if n < w:
+        return cost
+    with np.errstate(invalid="ignore", over="ignore"):
+        x = np.subtract(values, low)
+        np.divide(x, high - low, out=x)
+        np.clip(x, 0.0, 1.0, out=x)
+        # Invalid samples hold NaN, so every window touching a gap has a NaN cost.
+        # (+-inf values are invalid too: make them NaN so they poison their windows.)
+        x[~np.isfinite(values)] = np.nan
+        m = n - w + 1
+        # Blocks that fit in cache: each sample is read w times by the shifted slices.
+        block = 1 << 15
+        acc = np.empty(block)
+        mean = np.empty(block)
+        d = np.empty(block)
+        for start in range(0, m, block):
+            stop = min(start + block, m)
+            size = stop - start
+            mn, ac, dd = mean[:size], acc[:size], d[:size]
+            np.add(x[start:stop], x[start + 1 : stop + 1], out=mn)
+            for k in range(2, w):
+                np.add(mn, x[start + k : stop + k], out=mn)
+            np.divide(mn, w, out=mn)
+            np.subtract(x[start:stop], mn, out=ac)
+            np.multiply(ac, ac, out=ac)
+            for k in range(1, w):
+                np.subtract(x[start + k : stop + k], mn, out=dd)
+                np.multiply(dd, dd, out=dd)
+                np.add(ac, dd, out=ac)
+            np.divide(ac, w, out=cost[start + w - 1 : stop + w - 1])
+    return cost
+
+
+def batch_thresholded(cost: np.ndarray) -> np.ndarray:
+    """``h_i``: the cost where it is at least the running mean of costs so far, else 0."""
+    has = ~np.isnan(cost)
+    c = cost[has]
+    h = np.zeros(cost.shape[0])
+    if c.size:
+        running = np.cumsum(c)  # sequential, like the streaming running sum
+        running /= np.arange(1, c.size + 1, dtype=np.float64)
+        h[has] = np.where(c >= running, c, 0.0)
+    return h
+
+
+def batch_peaks(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Peak sample indices ``(a+b)//2`` and their costs, from the thresholded cost ``h``.
+
+    Samples without a cost hold 0 in ``h``, so a gap (and each end of the data) acts as
+    the zero outside a run.
+    """
+    padded = np.concatenate(([0.0], h, [0.0]))
+    # change[k]: padded[k+1] differs from padded[k]; plateaus lie between changes.
+    change = np.flatnonzero(padded[1:] != padded[:-1])
+    if change.size < 2:
+        return np.empty(0, dtype=np.int64), np.empty(0)
+    starts = change[:-1]  # plateau k covers h[starts[k] .. ends[k]]
+    ends = change[1:] - 1
+    value = h[starts]
+    left = padded[starts]
+    right = padded[ends + 2]
+    is_peak = (value > 0.0) & (left < value) & (right < value)
+    a, b = starts[is_peak], ends[is_peak]
+    return (a + b) // 2, value[is_peak]
+
+
+def batch_edges(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Frames ``k > 0`` where validity changes, and whether each is an appearance."""
+    k = np.flatnonzero(valid[1:] != valid[:-1]) + 1
+    return k, valid[k]
+
+
+def batch_candidates(values: np.ndarray, low: float, high: float, window: int) -> BatchCandidates:
+    """Every candidate of one feature over a demonstration (NaN values are invalid)."""
+    values = np.asarray(values, dtype=np.float64)
+    valid = np.isfinite(values)
+    h = batch_thresholded(batch_costs(values, low, high, window))
+    peak_at, peak_cost = batch_peaks(h)
+    edge_at, appears = batch_edges(valid)
+    index = np.concatenate((peak_at - centre_offset(window), edge_at))
+    kind = np.concatenate(
+        (
+            np.full(peak_at.size, KINDS.index(PEAK), dtype=np.int8),
+            np.where(appears, KINDS.index(APPEAR), KINDS.index(DISAPPEAR)).astype(np.int8),
+        )
+    )
+    cost = np.concatenate((peak_cost, np.zeros(edge_at.size)))
+    return BatchCandidates(index=index, kind=kind, cost=cost, valid=valid)
+
+
+# --- streaming ------------------------------------------------------------------------------
+
+
+def feature_stream(
+    name: str,
+    low: float,
+    high: float,
+    window: int,
+    out: list[RawCandidate],
+    runs: tuple[list[int], list[int]],
+) -> Generator[int, float | None, None]:
+    """A coroutine running one feature's pipeline, one value per frame.
+
+    Prime it with ``next()``, then ``send`` each frame's value (``None``: invalid). It
+    appends candidates to ``out`` once they are final and yields a *bound*: no later
+    candidate of this feature has a sample index below it. Valid runs are recorded in
+    ``runs`` (start indices, end indices; -1 while open). Throw :class:`Finish` at the
+    end of the demonstration to close the last run. State lives in the coroutine's
+    locals because this is the per-sample hot loop.
+    """
+    span = high - low
+    w = window
+    c = centre_offset(w)
+    starts, ends = runs
+    win: deque[float] = deque(maxlen=w)
+    i = -1  # index of the current sample
+    run = 0  # length of the current valid run
+    total = 0.0  # running sum of every cost so far
+    count = 0
+    prev_h = 0.0  # h of the previous sample (0 outside a run's cost sequence)
+    a = 0  # start index of the current plateau of h
+    rising = False  # the current plateau started above its left neighbour: may be a peak
+    bound = 0
+    while True:
+        try:
+            v = yield bound
+        except Finish:
+            if rising:
+                out.append((name, (a + i) // 2 - c, PEAK, prev_h))
+            return
+        i += 1
+        if v is not None and -_INF < v < _INF:
+            x = (v - low) / span
+            if x < 0.0:
+                x = 0.0
+            elif x > 1.0:
+                x = 1.0
+            win.append(x)
+            run += 1
+            if run == 1:
+                starts.append(i)
+                ends.append(-1)
+                if i > 0:
+                    out.append((name, i, APPEAR, 0.0))
+            if run >= w:
+                s = 0.0
+                for x in win:
+                    s += x
+                mean = s / w
+                acc = 0.0
+                for x in win:
+                    d = x - mean
+                    acc += d * d
+                cost = acc / w
+                total += cost
+                count += 1
+                h = cost if cost >= total / count else 0.0
+                if h != prev_h:
+                    if h < prev_h:
+                        if rising:
+                            out.append((name, (a + i - 1) // 2 - c, PEAK, prev_h))
+                        rising = False
+                    else:
+                        rising = True
+                    a = i
+                    prev_h = h
+                bound = a - c if rising else i + 1 - c
+                continue
+        elif run:
+            # The run ended at i-1: its last plateau is closed by the zero after it.
+            if rising:
+                out.append((name, (a + i - 1) // 2 - c, PEAK, prev_h))
+                rising = False
+            prev_h = 0.0
+            ends[-1] = i - 1
+            out.append((name, i, DISAPPEAR, 0.0))
+            run = 0
+            win.clear()
+        bound = i + 1 - c
