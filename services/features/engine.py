@@ -224,7 +224,7 @@ class FeatureEngine:
                 names = self.registry.validate(command.features)
             except UnknownFeatureError as exc:
                 return self._refuse(str(exc))
-        demo = self._ids.take()
+        demo = self._ids.peek()
         try:
             self._recording = Recording(
                 log_dir=self.log_dir,
@@ -236,6 +236,7 @@ class FeatureEngine:
             )
         except ApprenticeError as exc:
             return self._refuse(str(exc))
+        self._ids.take(demo)
         self.selected = names
         log.info("%s started (%s), recording %s", demo, command.name or "unnamed", ", ".join(names))
         return Outcome(CommandReply(accepted=True, demo=demo), [self.specs()])

@@ -33,13 +33,18 @@ class DemoIds:
         self._robot = robot
         self._next = 1
 
-    def take(self) -> str:
-        """The next free demonstration id."""
+    def peek(self) -> str:
+        """The next free demonstration id (not taken until :meth:`take`)."""
         while True:
             demo = f"demo-{self._next}"
-            self._next += 1
             if not log_path(self._log_dir, self._robot, demo).exists():
                 return demo
+            self._next += 1
+
+    def take(self, demo: str) -> None:
+        """Mark ``demo`` (the id :meth:`peek` gave) as used."""
+        if demo == f"demo-{self._next}":
+            self._next += 1
 
 
 class Recording:
