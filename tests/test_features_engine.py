@@ -137,12 +137,16 @@ def test_demonstration_lifecycle_and_log_round_trip(engine: FeatureEngine) -> No
     tick(engine, 0.1)
     started = engine.command_demo(DemoCommand(action="start", name="clockwise"))
     assert started.reply.accepted and started.reply.demo == "demo-1"
-    assert isinstance(started.outputs[0], FeatureSpecs) and started.outputs[0].demo == "demo-1"
+    specs, announced = started.outputs
+    assert isinstance(specs, FeatureSpecs) and specs.demo == "demo-1"
+    # Announced at once (a max-speed robot with nothing queued does not tick), stamped
+    # with the tick its first frame is due at.
+    assert isinstance(announced, DemoStarted)
+    assert (announced.demo, announced.t, announced.name) == ("demo-1", 0.2, "clockwise")
+    assert [s.name for s in announced.features] == ["wall.right", "wall.left"]
     first = tick(engine, 0.2, right=1.0)
-    assert isinstance(first[0], DemoStarted)
-    assert (first[0].demo, first[0].t, first[0].name) == ("demo-1", 0.2, "clockwise")
-    assert [s.name for s in first[0].features] == ["wall.right", "wall.left"]
-    assert frames(first)[0].demo == "demo-1"
+    assert not [o for o in first if isinstance(o, DemoStarted)]
+    assert frames(first)[0].demo == "demo-1" and frames(first)[0].t == announced.t
     for i, right in enumerate((1.2, 1.4, 3.5)):
         tick(engine, 0.3 + i * 0.1, right=right)
     stopped = engine.command_demo(DemoCommand(action="stop"))
@@ -190,11 +194,28 @@ def test_refusals_say_why(engine: FeatureEngine) -> None:
 
 def test_stop_before_any_frame_still_pairs_started_and_ended(engine: FeatureEngine) -> None:
     tick(engine, 0.1)
-    engine.command_demo(DemoCommand(action="start"))
-    out = engine.command_demo(DemoCommand(action="stop")).outputs
-    assert isinstance(out[0], DemoStarted) and isinstance(out[1], DemoEnded)
-    assert out[1].frames == 0 and out[0].t == out[1].t == pytest.approx(0.1)
-    assert out[1].log is not None and read_log(out[1].log).frames == []
+    (announced,) = engine.command_demo(DemoCommand(action="start")).outputs[1:]
+    (ended,) = engine.command_demo(DemoCommand(action="stop")).outputs[:1]
+    assert isinstance(announced, DemoStarted) and isinstance(ended, DemoEnded)
+    assert ended.frames == 0 and announced.t == ended.t == pytest.approx(0.2)
+    assert ended.log is not None and read_log(ended.log).frames == []
+
+
+def test_before_the_robot_is_heard_from_the_start_waits_for_the_first_frame(
+    engine: FeatureEngine,
+) -> None:
+    started = engine.command_demo(DemoCommand(action="start"))
+    assert started.reply.accepted
+    assert not [o for o in started.outputs if isinstance(o, DemoStarted)]
+    first = tick(engine, 0.3)
+    assert isinstance(first[0], DemoStarted) and first[0].t == pytest.approx(0.3)
+
+
+def test_a_state_heard_before_any_scan_fixes_the_first_tick(engine: FeatureEngine) -> None:
+    engine.on_state(state(0.0))
+    (announced,) = engine.command_demo(DemoCommand(action="start")).outputs[1:]
+    assert isinstance(announced, DemoStarted) and announced.t == 0.0
+    assert frames(engine.on_scan(scan(0.0)))[0].demo == "demo-1"
 
 
 def test_robot_clock_going_back_ends_the_recording(engine: FeatureEngine) -> None:

@@ -179,6 +179,8 @@ def test_commands_demo_lifecycle_frames_and_history(
 
         drive(10, 1.0)
         last = drive(10, 1.5)
+        # Samples and queries travel separately: see the last frame before stopping.
+        wait_for(lambda: any(f.t == last for f in live.snapshot()), what="the last frame")
         stopped = command(client, "demo", DemoCommand(action="stop"))
         assert stopped.accepted and stopped.demo == "demo-1"
         idle = command(client, "demo", DemoCommand(action="stop"))

@@ -8,6 +8,10 @@ bytes between the bus and this object, so all of the behaviour is testable by ha
 Frames are paced in simulation time: one per tick of ``1/rate`` s, built when the scan
 of that tick arrives (the robot publishes state, detections, then scan, with equal
 ``t``). A tick whose scan never came has no frame rather than a made-up one.
+
+A demonstration is announced (``DemoStarted``) when it is accepted, stamped with the
+tick its first frame is due at; only if the robot has not been heard from yet does the
+announcement wait for that first frame.
 """
 
 from __future__ import annotations
@@ -148,9 +152,18 @@ class FeatureEngine:
         self._seq += 1
         self._last_frame_t = t
         if self._recording is not None:
-            if self._recording.frames == 0:
-                outputs.append(self._started(self._recording, t))
-            self._recording.add(frame)
+            recording = self._recording
+            if recording.started_t is None:
+                recording.started_t = t
+                outputs.append(self._started(recording))
+            elif recording.frames == 0 and abs(recording.started_t - t) > _TICK_SLACK:
+                log.warning(
+                    "%s: announced to start at %.3f s, first frame at %.3f s (a scan was missed)",
+                    recording.demo,
+                    recording.started_t,
+                    t,
+                )
+            recording.add(frame)
         outputs.append(frame)
         return outputs
 
@@ -239,13 +252,31 @@ class FeatureEngine:
         self._ids.take(demo)
         self.selected = names
         log.info("%s started (%s), recording %s", demo, command.name or "unnamed", ", ".join(names))
-        return Outcome(CommandReply(accepted=True, demo=demo), [self.specs()])
+        outputs: list[Output] = [self.specs()]
+        # Announce now, not at the first frame: a --max-speed robot with nothing queued
+        # does not advance, and a teacher waits for DemoStarted before queueing its script.
+        # Inputs are handled in arrival order, so the next tick due is exactly the time
+        # of the demonstration's first frame.
+        self._recording.started_t = self._first_tick()
+        if self._recording.started_t is not None:
+            outputs.append(self._started(self._recording))
+        return Outcome(CommandReply(accepted=True, demo=demo), outputs)
 
-    def _started(self, recording: Recording, t: float) -> DemoStarted:
+    def _first_tick(self) -> float | None:
+        """The time of the next frame, if the robot has been heard from."""
+        if self._next_due is not None:
+            return self._next_due
+        heard = [m.t for m in (self._state, self._detections) if m is not None]
+        if not heard:
+            return None
+        return math.ceil((max(heard) - _TICK_SLACK) * self.rate) / self.rate
+
+    def _started(self, recording: Recording) -> DemoStarted:
+        assert recording.started_t is not None
         return DemoStarted(
             robot=self.robot,
             demo=recording.demo,
-            t=t,
+            t=recording.started_t,
             rate=recording.rate,
             features=recording.features,
             name=recording.name,
@@ -257,12 +288,12 @@ class FeatureEngine:
         self._recording = None
         recording.close()
         outputs: list[Output] = []
-        t = recording.last_t
-        if t is None:
-            # Stopped before its first frame: announce both ends so every listener sees
-            # a started/ended pair, at the last time the service knew.
-            t = self._last_frame_t or 0.0
-            outputs.append(self._started(recording, t))
+        if recording.started_t is None:
+            # Stopped before the robot was ever heard from: announce both ends so every
+            # listener sees a started/ended pair.
+            recording.started_t = self._last_frame_t or 0.0
+            outputs.append(self._started(recording))
+        t = recording.last_t if recording.last_t is not None else recording.started_t
         outputs.append(
             DemoEnded(
                 robot=self.robot,

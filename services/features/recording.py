@@ -65,6 +65,8 @@ class Recording:
         self.rate = rate
         self.features = features
         self.frames = 0
+        #: The announced start (DemoStarted.t): the tick of the first frame.
+        self.started_t: float | None = None
         self.first_t: float | None = None
         self.last_t: float | None = None
         self.path = log_path(log_dir, robot, demo)
