@@ -128,7 +128,81 @@ class Scenario:
                 )
 
 
-SCENARIOS: dict[str, Scenario] = {}
+# --- single-room (defaults of sim.worlds.single_room) --------------------------------------
+# Hallway: x 0..4.5, centre line y = 1.8. Room: x 4.5..12.5, y 0..7 (inner faces 0.05 in).
+# Following a wall at 0.7 m from its face keeps the wall at about 0.5 m clearance in the
+# side sector and the planner's 0.45 m inflation satisfied. The round obstacle is at
+# (10.65, 3.5), r 0.35, placed by the world so that following the east wall at 0.7 m
+# passes it on the left.
+HALLWAY_Y = 1.8
+HALLWAY_END_X = 4.5
+
+CLOCKWISE = Scenario(
+    name="clockwise",
+    world="single-room",
+    features=("wall.left", "wall.right"),
+    script=(
+        Goto(((3.8, HALLWAY_Y),), name="hallway"),
+        Goto(
+            ((5.6, 0.75), (11.75, 0.75), (11.75, 6.25), (5.25, 6.25), (5.25, 3.6)),
+            name="around-the-room",
+        ),
+    ),
+    parts=(
+        Part("corridor-follow", None, "down the hallway, a wall close on either side"),
+        Part(
+            "wall-follow-right",
+            Enters(xmin=HALLWAY_END_X),
+            "out of the hallway, then counter-clockwise round the room with the wall on the "
+            "right, passing the round obstacle on the left",
+        ),
+    ),
+    description="Leave the hallway into the room and follow the right wall round it "
+    "(counter-clockwise, as in the paper's Figure 1a), passing the round obstacle on the left.",
+    expected="one boundary, at the hallway exit; the obstacle's left-wall candidates are "
+    "filtered (no boundary there)",
+)
+
+# Zig-zag. The north-south crossing runs at x = 7.4, the one line where neither the west
+# wall (face 4.55) nor the obstacle (face 10.3) is within the 2.5 m side reach: open space.
+CROSS_X = 7.4
+ZIGZAG = Scenario(
+    name="zigzag",
+    world="single-room",
+    features=("wall.left", "wall.right"),
+    script=(
+        Goto(((3.8, HALLWAY_Y),), name="hallway"),
+        Goto(((CROSS_X, HALLWAY_Y),), name="exit-east"),
+        Goto(((CROSS_X, 6.25),), name="cross-north"),
+        Goto(((5.25, 6.25),), name="north-wall-west"),
+        Goto(((5.25, 3.4),), name="west-wall-south"),
+    ),
+    parts=(
+        Part("corridor-follow", None, "down the hallway"),
+        Part(
+            "wall-follow-right",
+            Enters(xmin=HALLWAY_END_X),
+            "hallway exit: east with the room's south wall on the right",
+        ),
+        Part(
+            "open-space",
+            Done("exit-east"),
+            "turn left and cross the room northwards, no wall within reach",
+        ),
+        Part(
+            "wall-follow-right",
+            Done("cross-north"),
+            "wall sensed ahead: stop, turn left, follow the north wall west, then the west wall "
+            "south",
+        ),
+    ),
+    description="Zig-zag through the same room: out of the hallway along the south wall, "
+    "across the open middle to the north wall, then back along the north and west walls.",
+    expected="boundaries tied to events: hallway exit, the right wall lost on turning into the "
+    "open room, the north wall sensed (stop and turn)",
+)
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in (CLOCKWISE, ZIGZAG)}
 
 
 def get(name: str) -> Scenario:

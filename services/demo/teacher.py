@@ -64,6 +64,7 @@ class TeacherConfig:
     discovery_timeout: float = 30.0
     run_timeout: float = 900.0
     summary_timeout: float = 30.0
+    services: tuple[str, ...] = ("robot", "features", "segmenter")
 
 
 @dataclass
@@ -186,11 +187,15 @@ class _Bus:
             sub.undeclare()
 
 
-def query_map(session: zenoh.Session, robot: str, timeout: float) -> WorldMap:
+def query_map(
+    session: zenoh.Session, robot: str, timeout: float, check: Callable[[], None] | None = None
+) -> WorldMap:
     """Ask the robot service for its map, retrying until it answers or ``timeout`` passes."""
     deadline = time.monotonic() + timeout
     last = "no reply"
     while time.monotonic() < deadline:
+        if check is not None:
+            check()
         for reply in session.get(keys.map_key(robot), timeout=2.0):
             if reply.ok is None:
                 last = reply.err.payload.to_string() if reply.err else "error reply"
@@ -206,12 +211,18 @@ def query_map(session: zenoh.Session, robot: str, timeout: float) -> WorldMap:
 
 
 def wait_alive(
-    session: zenoh.Session, robot: str, services: tuple[str, ...], timeout: float
+    session: zenoh.Session,
+    robot: str,
+    services: tuple[str, ...],
+    timeout: float,
+    check: Callable[[], None] | None = None,
 ) -> None:
     """Wait until every service in ``services`` has its liveliness token on the bus."""
     deadline = time.monotonic() + timeout
     missing = set(services)
     while time.monotonic() < deadline:
+        if check is not None:
+            check()
         for reply in session.liveliness().get(keys.alive_key(robot, "*"), timeout=1.0):
             if reply.ok is not None:
                 with contextlib.suppress(ApprenticeError):
@@ -283,6 +294,7 @@ def run_teacher(
     config: TeacherConfig = TeacherConfig(),
     progress: Callable[[Progress], None] | None = None,
     stop: threading.Event | None = None,
+    check: Callable[[], None] | None = None,
 ) -> TeacherResult:
     """Run ``scenario`` against the services on ``session``'s bus and return what happened."""
     scenario.check()
@@ -291,8 +303,8 @@ def run_teacher(
     bus = _Bus(session, robot)
     warnings: list[str] = []
     try:
-        world_map = query_map(session, robot, config.discovery_timeout)
-        wait_alive(session, robot, ("robot", "features", "segmenter"), config.discovery_timeout)
+        world_map = query_map(session, robot, config.discovery_timeout, check)
+        wait_alive(session, robot, config.services, config.discovery_timeout, check)
         first = _first_state(bus, config.discovery_timeout)
         truth = _Truth(scenario, first.tasks_done)
         total = scenario.task_count()
@@ -311,13 +323,27 @@ def run_teacher(
             raise ApprenticeError(
                 f"no DemoStarted for demo {demo!r} within {config.discovery_timeout:g} s"
             )
-        _send_script(session, robot, scenario, places)
+        first_tasks = _send_script(session, robot, scenario, places)
+        with bus.lock:
+            sent_at = bus.latest
+        if (
+            sent_at is not None
+            and sent_at.tasks_done - truth.base >= first_tasks
+            and len(scenario.script) > 1
+        ):
+            warnings.append(
+                "the robot finished the first command before the whole script was queued "
+                f"(tasks done {sent_at.tasks_done - truth.base} at t={sent_at.t:.2f}): the run "
+                "may not be deterministic"
+            )
         path: list[tuple[float, float, float, float]] = []
         deadline = time.monotonic() + config.run_timeout
         state = first
         while True:
             if stop.is_set():
                 raise ApprenticeError("interrupted")
+            if check is not None:
+                check()
             if time.monotonic() > deadline:
                 raise ApprenticeError(
                     f"scenario {scenario.name!r} did not finish within {config.run_timeout:g} s "
@@ -403,13 +429,28 @@ def _first_state(bus: _Bus, timeout: float) -> RobotState:
 
 def _send_script(
     session: zenoh.Session, robot: str, scenario: Scenario, places: Mapping[str, Point]
-) -> None:
+) -> int:
+    """Queue the whole script; return how many tasks the first command queued.
+
+    Consecutive :class:`Goto` steps go out as one ``WaypointsCommand``: one request for a
+    drive means it cannot race the robot (a later append arriving after the robot
+    stopped would change the trajectory, and with it the sim times).
+    """
+    batches: list[WaypointsCommand | GripperCommand] = []
     for step in scenario.script:
         if isinstance(step, Goto):
             points = [resolve(where, places) for where in step.points]
-            _accept(session, robot, "waypoints", WaypointsCommand(action="append", points=points))
+            last = batches[-1] if batches else None
+            if isinstance(last, WaypointsCommand):
+                last.points.extend(points)
+            else:
+                batches.append(WaypointsCommand(action="append", points=points))
         else:
-            _accept(session, robot, "gripper", GripperCommand(action=step.action, queued=True))
+            batches.append(GripperCommand(action=step.action, queued=True))
+    for command in batches:
+        _accept(session, robot, command.__struct_config__.tag, command)  # type: ignore[arg-type]
+    first = batches[0] if batches else None
+    return len(first.points) if isinstance(first, WaypointsCommand) else 1
 
 
 __all__ = [
