@@ -1,0 +1,86 @@
+"""The mirror's default Rerun layout: per robot, the 2-D map beside its feature series.
+
+One robot fills the viewport: the map (walls, obstacles, boxes, path, plan, boundary
+squares, scan, detections) on the left; on the right one time series per salient feature
+(its values, candidate markers and boundary markers; the y axis spans the feature's
+announced range), the gripper, and the text log of demonstration and boundary events.
+Several robots get one tab each. The path shows everything from the start up to the
+time cursor, so scrubbing back replays how it was driven.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import rerun.blueprint as rrb
+
+from protocol.messages import FeatureSpec
+from services.mirror.paths import TIMELINE, RobotPaths
+
+#: Light background so the black boundary squares read as in the paper's Figure 1.
+MAP_BACKGROUND = (235, 235, 235)
+
+
+def _feature_view(paths: RobotPaths, name: str, spec: FeatureSpec | None) -> rrb.TimeSeriesView:
+    axis = None
+    if spec is not None:
+        margin = 0.05 * (spec.high - spec.low)
+        axis = rrb.ScalarAxis(range=(spec.low - margin, spec.high + margin))
+    title = f"{name} [{spec.unit}]" if spec is not None and spec.unit else name
+    return rrb.TimeSeriesView(
+        name=title,
+        origin=paths.root,
+        contents=[paths.feature(name), paths.candidates(name), paths.boundary_marks(name)],
+        axis_y=axis,
+    )
+
+
+def robot_layout(robot: str, features: Mapping[str, FeatureSpec | None]) -> rrb.Horizontal:
+    """Map on the left; feature series, gripper and event log on the right."""
+    paths = RobotPaths(robot)
+    map_view = rrb.Spatial2DView(
+        name=f"{robot}: map, path and boundaries",
+        origin=paths.root,
+        contents=[
+            paths.map + "/**",
+            paths.path,
+            paths.plan,
+            paths.waypoints,
+            paths.robot_pose,
+            paths.boundaries,
+            paths.scan,
+            paths.detections,
+        ],
+        background=MAP_BACKGROUND,
+        overrides={
+            paths.path: rrb.VisibleTimeRanges(
+                timeline=TIMELINE,
+                start=rrb.TimeRangeBoundary.infinite(),
+                end=rrb.TimeRangeBoundary.cursor_relative(),
+            )
+        },
+    )
+    series = [_feature_view(paths, name, spec) for name, spec in features.items()]
+    gripper = rrb.TimeSeriesView(
+        name=f"{robot}: gripper (1 = open / raised)",
+        origin=paths.root,
+        contents=[paths.gripper_open, paths.gripper_raised],
+        axis_y=rrb.ScalarAxis(range=(-0.1, 1.1)),
+    )
+    events = rrb.TextLogView(
+        name=f"{robot}: events", origin=paths.root, contents=[paths.events, paths.gripper_state]
+    )
+    right = rrb.Vertical(*series, gripper, events, row_shares=[3.0] * len(series) + [1.5, 3.0])
+    return rrb.Horizontal(map_view, right, column_shares=[3.0, 2.0], name=robot)
+
+
+def build_blueprint(robots: Mapping[str, Mapping[str, FeatureSpec | None]]) -> rrb.Blueprint:
+    """The whole layout for ``{robot: {feature: spec}}``; one tab per robot when several."""
+    layouts = [robot_layout(robot, features) for robot, features in sorted(robots.items())]
+    if not layouts:
+        root: rrb.Container | rrb.View = rrb.TextLogView(name="waiting for a robot")
+    elif len(layouts) == 1:
+        root = layouts[0]
+    else:
+        root = rrb.Tabs(*layouts)
+    return rrb.Blueprint(root, rrb.TimePanel(timeline=TIMELINE), collapse_panels=False)

@@ -1,0 +1,162 @@
+"""``apprentice mirror``: mirror a robot's run into the Rerun viewer."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from protocol import keys
+from protocol.errors import KeyError_
+from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
+from services.mirror.outputs import OutputConfig
+from services.mirror.service import MirrorConfig, run
+
+DESCRIPTION = """\
+Mirror a robot's run into Rerun, on a sim_time timeline: the map (walls, obstacles,
+boxes), the robot's pose, driven path, plan and waypoints, boundaries as numbered
+squares on the path, each salient feature as a time series with its candidates and
+boundaries marked, the laser scan, detections, the gripper, and a text log of
+demonstration and boundary events. Choose at least one output: --save, --serve,
+--connect-viewer or --spawn (they combine)."""
+
+EPILOG = """\
+examples:
+  apprentice mirror --save run.rrd            # then: rerun run.rrd
+  apprentice mirror --serve                   # prints the web viewer URL to open
+  apprentice mirror --robot '*' --connect-viewer rerun+http://127.0.0.1:9876/proxy
+"""
+
+
+def _robot(text: str) -> str:
+    try:
+        return keys.validate_robot(text, wildcard=True)
+    except KeyError_ as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a TCP port number, got {text!r}") from None
+    if not 0 < port < 65536:
+        raise argparse.ArgumentTypeError(f"expected a TCP port 1-65535, got {port}")
+    return port
+
+
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {text!r}") from None
+    if not 0.05 <= value <= 600:
+        raise argparse.ArgumentTypeError(f"expected 0.05 to 600 seconds, got {value:g}")
+    return value
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``apprentice mirror``."""
+    p = argparse.ArgumentParser(
+        prog="apprentice mirror",
+        description=DESCRIPTION,
+        epilog=EPILOG,
+        formatter_class=lambda prog: argparse.RawDescriptionHelpFormatter(prog, width=96),
+    )
+    p.add_argument(
+        "--robot",
+        type=_robot,
+        default="r1",
+        metavar="ID|*",
+        help="robot to mirror, or '*' for every robot on the bus (default: r1)",
+    )
+    out = p.add_argument_group("outputs (at least one)")
+    out.add_argument(
+        "--save",
+        type=Path,
+        metavar="FILE.rrd",
+        help="write the recording to FILE.rrd (complete once the mirror stops)",
+    )
+    out.add_argument(
+        "--serve",
+        action="store_true",
+        help="serve a web viewer and a gRPC server for viewers; prints the URL to open",
+    )
+    out.add_argument(
+        "--bind",
+        default="0.0.0.0",
+        metavar="IP",
+        help="address --serve's gRPC server binds (default: 0.0.0.0)",
+    )
+    out.add_argument(
+        "--web-port",
+        type=_port,
+        default=9090,
+        metavar="P",
+        help="web viewer port of --serve (default: 9090)",
+    )
+    out.add_argument(
+        "--grpc-port",
+        type=_port,
+        default=9876,
+        metavar="P",
+        help="gRPC port of --serve, or of the viewer --spawn starts (default: 9876)",
+    )
+    out.add_argument(
+        "--connect-viewer",
+        metavar="URL",
+        help="stream to a running viewer, e.g. rerun+http://127.0.0.1:9876/proxy "
+        "(named so because --connect is the Zenoh endpoint flag)",
+    )
+    out.add_argument(
+        "--spawn",
+        action="store_true",
+        help="start a native Rerun viewer window (needs a display) and stream to it",
+    )
+    p.add_argument(
+        "--map-retry",
+        type=_seconds,
+        default=1.0,
+        metavar="S",
+        help="seconds between asks for a robot's map until it answers (default: 1)",
+    )
+    p.add_argument(
+        "--log-level",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        default="INFO",
+        help="log level of the lines written to stderr (default: INFO)",
+    )
+    add_zenoh_arguments(p)
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> MirrorConfig:
+    """The typed config of parsed arguments (outputs checked)."""
+    outputs = OutputConfig(
+        save=args.save,
+        serve=args.serve,
+        bind=args.bind,
+        web_port=args.web_port,
+        grpc_port=args.grpc_port,
+        viewer_url=args.connect_viewer,
+        spawn=args.spawn,
+    )
+    outputs.check()
+    return MirrorConfig(robot=args.robot, outputs=outputs, map_retry=args.map_retry)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the mirror until SIGINT or SIGTERM; 0 on a clean stop."""
+    args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    logging.basicConfig(
+        level=args.log_level,
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    config = config_from_args(args)
+    stop = stop_event()
+    with open_session(options_from_args(args)) as session:
+        run(session, config, stop)
+    return 0

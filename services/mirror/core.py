@@ -1,0 +1,105 @@
+"""The mirror without the bus: routes decoded messages to one :class:`RobotScene` each.
+
+:class:`Mirror` is what the service's worker thread calls; tests drive it directly too.
+It checks that a payload names the robot its key names, creates a scene for each robot
+it hears of, and re-sends the layout when a robot or a feature appears.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import rerun as rr
+
+from protocol.messages import (
+    Boundary,
+    Candidate,
+    DemoEnded,
+    DemoStarted,
+    DemoSummary,
+    Detections,
+    FeatureFrame,
+    FeatureSpecs,
+    RobotState,
+    Scan,
+    WorldMap,
+)
+from services.mirror.blueprint import build_blueprint
+from services.mirror.scene import RobotScene
+
+log = logging.getLogger("apprentice.mirror")
+
+
+class Mirror:
+    """Draws every robot's messages into one recording, each under ``/<robot>``."""
+
+    def __init__(self, recording: rr.RecordingStream, robots: tuple[str, ...] = ()) -> None:
+        self.rec = recording
+        self.scenes: dict[str, RobotScene] = {}
+        for robot in robots:
+            self.scene(robot)
+        self._send_layout()
+
+    def scene(self, robot: str) -> RobotScene:
+        """The scene of ``robot``, created on first use."""
+        scene = self.scenes.get(robot)
+        if scene is None:
+            scene = self.scenes[robot] = RobotScene(self.rec, robot)
+            log.info("mirroring robot %s", robot)
+        return scene
+
+    def handle(self, robot: str, message: Any) -> bool:
+        """Draw ``message`` that came on a key of ``robot``; False when it was dropped."""
+        claimed = getattr(message, "robot", robot)
+        if claimed != robot:
+            log.warning(
+                "dropped a %s naming robot %r that came on a key of robot %r",
+                type(message).__name__,
+                claimed,
+                robot,
+            )
+            return False
+        scene = self.scene(robot)
+        match message:
+            case RobotState():
+                scene.on_state(message)
+            case Scan():
+                scene.on_scan(message)
+            case Detections():
+                scene.on_detections(message)
+            case WorldMap():
+                scene.on_map(message)
+            case FeatureSpecs():
+                scene.on_specs(message)
+            case FeatureFrame():
+                scene.on_frame(message)
+            case Candidate():
+                scene.on_candidate(message)
+            case Boundary():
+                scene.on_boundary(message)
+            case DemoStarted():
+                scene.on_demo_started(message)
+            case DemoEnded():
+                scene.on_demo_ended(message)
+            case DemoSummary():
+                scene.on_demo_summary(message)
+            case _:
+                raise TypeError(f"the mirror cannot draw a {type(message).__name__}")
+        if scene.layout_changed:
+            self._send_layout()
+        return True
+
+    def _send_layout(self) -> None:
+        for scene in self.scenes.values():
+            scene.layout_changed = False
+        self.rec.send_blueprint(
+            build_blueprint({r: s.features for r, s in self.scenes.items()}),
+            make_active=True,
+            make_default=True,
+        )
+
+    def finish(self) -> None:
+        """Place every boundary still waiting for a pose; call before closing the recording."""
+        for scene in self.scenes.values():
+            scene.finish()

@@ -1,0 +1,381 @@
+"""What the mirror draws for one robot, message by message (Rerun only, no Zenoh).
+
+:class:`RobotScene` keeps the little state drawing needs: the poses seen (a boundary
+is drawn where the robot was at the boundary's time, which lies seconds in the past
+when the boundary arrives), each feature's recent values (to put candidate and
+boundary markers on its series), and each demonstration's boundaries (re-logged as one
+set, so the map at any time shows the squares of the boundaries up to that time).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import rerun as rr
+
+from protocol.messages import (
+    Boundary,
+    Candidate,
+    DemoEnded,
+    DemoStarted,
+    DemoSummary,
+    Detections,
+    FeatureFrame,
+    FeatureSpec,
+    FeatureSpecs,
+    GripperState,
+    Pose2D,
+    RobotState,
+    Scan,
+    WorldMap,
+)
+from services.mirror import drawing
+from services.mirror.history import PoseHistory, SeriesHistory
+from services.mirror.paths import TIMELINE, RobotPaths
+
+log = logging.getLogger("apprentice.mirror")
+
+#: How far (s) a marker may sit from the nearest valid feature value it is drawn at.
+VALUE_GAP = 1.0
+#: How far (s) outside the poses seen a boundary may be and still be drawn at the nearest.
+POSE_GAP = 1.0
+#: How far (s) the pose used for a scan or detections may be from their time.
+SENSOR_POSE_GAP = 0.1
+#: The path gets a new segment once the robot moved this far (m).
+PATH_STEP = 0.01
+
+
+@dataclass
+class _BoundaryMark:
+    boundary: Boundary
+    xy: tuple[float, float] | None = None
+    settled: bool = False  # placed, or given up on (no pose near its time)
+
+
+class RobotScene:
+    """Draws one robot's map, motion, sensors, features and segmentation into ``recording``."""
+
+    def __init__(self, recording: rr.RecordingStream, robot: str) -> None:
+        self.rec = recording
+        self.robot = robot
+        self.paths = RobotPaths(robot)
+        #: Features to show, in announcement order; the spec is None until one is announced.
+        self.features: dict[str, FeatureSpec | None] = {}
+        self.layout_changed = True
+        self.world: str | None = None
+        self._poses = PoseHistory()
+        self._series: dict[str, SeriesHistory] = {}
+        self._last_t: float | None = None
+        self._path_end: tuple[float, float] | None = None
+        self._plan: tuple[object, ...] | None = None
+        self._gripper: GripperState | None = None
+        self._demos_started: set[str] = set()
+        self._frames: dict[str | None, int] = {}
+        self._boundaries: dict[str, dict[int, _BoundaryMark]] = {}
+
+    # --- helpers -----------------------------------------------------------------------------
+
+    def _at(self, t: float) -> None:
+        self.rec.set_time(TIMELINE, duration=t)
+
+    def _event(self, t: float, text: str, level: str = "INFO") -> None:
+        self._at(t)
+        self.rec.log(self.paths.events, rr.TextLog(text, level=level))
+
+    def _announce(self, specs: list[FeatureSpec]) -> None:
+        for spec in specs:
+            if self.features.get(spec.name) != spec:
+                self.layout_changed = True
+                self.features[spec.name] = spec
+                unit = f" [{spec.unit}]" if spec.unit else ""
+                self.rec.log(
+                    self.paths.feature(spec.name),
+                    rr.SeriesLines(names=f"{spec.name}{unit}", widths=2.0),
+                    static=True,
+                )
+
+    def _known_feature(self, name: str) -> None:
+        if name not in self.features:
+            self.features[name] = None
+            self.layout_changed = True
+            self.rec.log(self.paths.feature(name), rr.SeriesLines(names=name), static=True)
+        if name not in self._series:
+            self._series[name] = SeriesHistory()
+            self.rec.log(
+                self.paths.candidates(name),
+                rr.SeriesPoints(
+                    names=f"{name} candidates",
+                    markers="circle",
+                    marker_sizes=5.0,
+                    colors=(240, 120, 30),
+                ),
+                static=True,
+            )
+            self.rec.log(
+                self.paths.boundary_marks(name),
+                rr.SeriesPoints(
+                    names="boundaries", markers="square", marker_sizes=7.0, colors=(0, 0, 0)
+                ),
+                static=True,
+            )
+
+    # --- robot service -----------------------------------------------------------------------
+
+    def on_map(self, world: WorldMap) -> None:
+        """Draw the walls, obstacles, boxes and bounds once, as static entities."""
+        self.world = world.world
+        self.rec.log(self.paths.walls, drawing.walls(world), static=True)
+        self.rec.log(self.paths.obstacles, drawing.obstacles(world), static=True)
+        self.rec.log(self.paths.objects, drawing.objects(world), static=True)
+        self.rec.log(self.paths.bounds, drawing.bounds(world), static=True)
+        log.info(
+            "drew the map of robot %s: world %s, %d walls, %d obstacles, %d objects",
+            self.robot,
+            world.world,
+            len(world.walls),
+            len(world.obstacles),
+            len(world.objects),
+        )
+
+    def on_state(self, state: RobotState) -> None:
+        """Move the robot, extend its path, redraw plan and waypoints when they change."""
+        t, pose = state.t, state.pose
+        if self._last_t is not None and t < self._last_t - 1e-9:
+            log.warning(
+                "sim time of robot %s went back from %.2f s to %.2f s (robot restarted?): "
+                "starting a new path",
+                self.robot,
+                self._last_t,
+                t,
+            )
+            self._poses = PoseHistory()
+            self._path_end = None
+        self._last_t = t
+        self._poses.add(t, pose.x, pose.y, pose.theta)
+        self._at(t)
+        self.rec.log(self.paths.robot_pose, drawing.robot(pose, self.robot))
+        here = (pose.x, pose.y)
+        if self._path_end is None:
+            self._path_end = here
+        elif max(abs(here[0] - self._path_end[0]), abs(here[1] - self._path_end[1])) >= PATH_STEP:
+            self.rec.log(self.paths.path, drawing.path_segment(self._path_end, here))
+            self._path_end = here
+        plan = (tuple(state.path), tuple(state.waypoints))
+        if plan != self._plan:
+            self._plan = plan
+            self.rec.log(self.paths.plan, drawing.plan(state.path))
+            self.rec.log(self.paths.waypoints, drawing.waypoints(state.waypoints))
+        g = state.gripper
+        self.rec.log(self.paths.gripper_open, rr.Scalars(1.0 if g.open else 0.0))
+        self.rec.log(self.paths.gripper_raised, rr.Scalars(1.0 if g.raised else 0.0))
+        if g != self._gripper:
+            self._gripper = g
+            text = (
+                f"gripper {'open' if g.open else 'closed'}, {'raised' if g.raised else 'lowered'}"
+                + (f", holding {g.holding}" if g.holding else "")
+            )
+            self.rec.log(self.paths.gripper_state, rr.TextLog(text, level="DEBUG"))
+        self._place_pending(final=False)
+
+    def _pose_near(self, t: float) -> Pose2D | None:
+        near = self._poses.nearest(t, SENSOR_POSE_GAP)
+        return None if near is None else Pose2D(*near)
+
+    def on_scan(self, scan: Scan) -> None:
+        """Draw the laser hits in the world frame (needs a pose within 0.1 s of the scan)."""
+        pose = self._pose_near(scan.t)
+        if pose is None:
+            log.debug(
+                "scan of %s at t=%.2f: no pose near that time yet, not drawn", self.robot, scan.t
+            )
+            return
+        self._at(scan.t)
+        self.rec.log(self.paths.scan, drawing.scan_points(scan, pose))
+
+    def on_detections(self, seen: Detections) -> None:
+        """Draw the objects in view where the camera model places them."""
+        pose = self._pose_near(seen.t)
+        if pose is None:
+            return
+        self._at(seen.t)
+        self.rec.log(self.paths.detections, drawing.detections(seen.objects, pose))
+
+    # --- feature service ---------------------------------------------------------------------
+
+    def on_specs(self, specs: FeatureSpecs) -> None:
+        """Name each selected feature's series with its unit and note its range."""
+        for spec in specs.selected:
+            self._known_feature(spec.name)
+        self._announce(list(specs.selected))
+
+    def on_frame(self, frame: FeatureFrame) -> None:
+        """One point on each feature's series; a ``None`` value leaves a gap."""
+        self._frames[frame.demo] = self._frames.get(frame.demo, 0) + 1
+        self._at(frame.t)
+        for name, value in frame.values.items():
+            self._known_feature(name)
+            if value is None:
+                self.rec.log(self.paths.feature(name), rr.Scalars.cleared())
+            else:
+                self._series[name].add(frame.t, value)
+                self.rec.log(self.paths.feature(name), rr.Scalars(value))
+
+    # --- segmenter ---------------------------------------------------------------------------
+
+    def on_candidate(self, candidate: Candidate) -> None:
+        """A marker on the candidate's feature series at the value it had then."""
+        self._known_feature(candidate.feature)
+        value = self._series[candidate.feature].nearest(candidate.t, VALUE_GAP)
+        if value is None:
+            log.debug(
+                "candidate %s of %s at t=%.2f: no feature value near it, not marked",
+                candidate.kind,
+                candidate.feature,
+                candidate.t,
+            )
+            return
+        self._at(candidate.t)
+        self.rec.log(self.paths.candidates(candidate.feature), rr.Scalars(value))
+
+    def on_boundary(self, boundary: Boundary) -> None:
+        """Log the event, mark every feature series, and draw the square once placed."""
+        marks = self._boundaries.setdefault(boundary.demo, {})
+        old = marks.get(boundary.index)
+        if old is not None and old.boundary == boundary:
+            log.debug(
+                "boundary %d of demo %s again (history and live overlap): ignored",
+                boundary.index,
+                boundary.demo,
+            )
+            return
+        if old is not None:
+            log.warning(
+                "boundary %d of demo %s changed from t=%.2f to t=%.2f: redrawn",
+                boundary.index,
+                boundary.demo,
+                old.boundary.t,
+                boundary.t,
+            )
+        marks[boundary.index] = _BoundaryMark(boundary)
+        b = boundary
+        self._event(
+            b.t,
+            f"boundary {b.index} of demo {b.demo} at t={b.t:.2f} s: "
+            f"{', '.join(b.features) or 'no features'} (quorum {b.quorum}, score {b.score:.2f})",
+        )
+        log.info(
+            "boundary %d of demo %s of robot %s at t=%.2f s (%s)",
+            b.index,
+            b.demo,
+            self.robot,
+            b.t,
+            ", ".join(b.features),
+        )
+        for name, series in self._series.items():
+            value = series.nearest(b.t, VALUE_GAP)
+            if value is not None:
+                self._at(b.t)
+                self.rec.log(self.paths.boundary_marks(name), rr.Scalars(value))
+        self._place_pending(final=False)
+
+    def _place_pending(self, *, final: bool) -> None:
+        """Place boundaries whose time the poses now cover; redraw each affected demo."""
+        last = self._poses.last_t
+        for demo, marks in self._boundaries.items():
+            changed: float | None = None
+            for mark in marks.values():
+                if mark.settled:
+                    continue
+                t = mark.boundary.t
+                xy = self._poses.at(t)
+                if xy is None and (final or (last is not None and t < (self._poses.first_t or 0))):
+                    near = self._poses.nearest(t, POSE_GAP)
+                    xy = None if near is None else near[:2]
+                    if xy is None:
+                        mark.settled = True
+                        log.warning(
+                            "boundary %d of demo %s at t=%.2f s: the mirror saw no pose of "
+                            "robot %s near that time, so it is not drawn on the map",
+                            mark.boundary.index,
+                            demo,
+                            t,
+                            self.robot,
+                        )
+                        continue
+                if xy is None:
+                    continue  # the robot's state for that time has not arrived yet
+                mark.xy, mark.settled = xy, True
+                changed = t if changed is None else min(changed, t)
+            if changed is not None:
+                self._draw_squares(marks, since=changed)
+
+    def _draw_squares(self, marks: dict[int, _BoundaryMark], *, since: float) -> None:
+        """At each placed boundary's time, the set of squares up to that time."""
+        placed = sorted(
+            (m.boundary.t, m.boundary.index, m.xy) for m in marks.values() if m.xy is not None
+        )
+        for i, (t, _, _) in enumerate(placed):
+            if t >= since:
+                self._at(t)
+                squares = [(index, xy[0], xy[1]) for _, index, xy in placed[: i + 1]]
+                self.rec.log(self.paths.boundaries, drawing.boundary_squares(squares))
+
+    # --- demonstration lifecycle -------------------------------------------------------------
+
+    def on_demo_started(self, started: DemoStarted) -> None:
+        """Note the demonstration, its features and ranges; clear the previous squares."""
+        if started.demo in self._demos_started:
+            return  # the same announcement from history and live
+        self._demos_started.add(started.demo)
+        for spec in started.features:
+            self._known_feature(spec.name)
+        self._announce(list(started.features))
+        self._at(started.t)
+        self.rec.log(self.paths.boundaries, rr.Clear(recursive=False))
+        name = f" ({started.name})" if started.name else ""
+        self._event(
+            started.t,
+            f"demo {started.demo}{name} started at t={started.t:.2f} s: "
+            f"{', '.join(s.name for s in started.features)} at {started.rate:g} Hz",
+        )
+        log.info("demo %s of robot %s started at t=%.2f s", started.demo, self.robot, started.t)
+
+    def on_demo_ended(self, ended: DemoEnded) -> None:
+        """Log the end and place any boundary still waiting for a pose."""
+        self._place_pending(final=True)
+        count = len(self._boundaries.get(ended.demo, {}))
+        self._event(
+            ended.t,
+            f"demo {ended.demo} ended at t={ended.t:.2f} s after {ended.frames} frames, "
+            f"{count} boundaries so far" + (f"; log {ended.log}" if ended.log else ""),
+        )
+        log.info(
+            "demo %s of robot %s ended at t=%.2f s after %d frames "
+            "(mirrored %d frames and %d boundaries so far)",
+            ended.demo,
+            self.robot,
+            ended.t,
+            ended.frames,
+            self._frames.get(ended.demo, 0),
+            count,
+        )
+
+    def on_demo_summary(self, summary: DemoSummary) -> None:
+        """Log the segmentation of a finished demonstration, segment by segment."""
+        for boundary in summary.boundaries:  # a late mirror may have missed some live
+            self.on_boundary(boundary)
+        segments = "; ".join(
+            f"{s.index} [{s.t_start:.1f}-{s.t_end:.1f} s]"
+            + (f" {', '.join(s.features)}" if s.features else "")
+            for s in summary.segments
+        )
+        self._event(
+            summary.t_end,
+            f"demo {summary.demo} segmented: {len(summary.boundaries)} boundaries, "
+            f"{len(summary.segments)} segments: {segments}",
+        )
+
+    def finish(self) -> None:
+        """Place every boundary still waiting (the mirror is stopping)."""
+        self._place_pending(final=True)

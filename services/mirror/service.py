@@ -1,0 +1,222 @@
+"""The mirror service: subscribes to one robot (or every robot) and draws it into Rerun.
+
+``run(session, config, stop)`` declares the subscriptions and a liveliness token, then
+its own thread is the one worker that decodes and logs; Zenoh callbacks only store
+payloads in an :class:`Inbox`. Boundaries, lifecycle events, feature specs and
+candidates use advanced subscribers with history, so a mirror that starts late still
+draws the current demonstration's boundaries. A malformed payload is logged (the key
+and the failing field) and dropped. When ``stop`` is set, everything received is drawn,
+waiting boundaries are placed, and the recording is flushed and closed.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections import Counter
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+import zenoh.ext as zext
+
+from protocol import keys
+from protocol.errors import KeyError_, ProtocolError
+from protocol.messages import (
+    Boundary,
+    Candidate,
+    DemoEvent,
+    Detections,
+    FeatureFrame,
+    FeatureSpecs,
+    RobotState,
+    Scan,
+    decode,
+)
+from services.mirror.core import Mirror
+from services.mirror.inbox import RING_DEPTH, Inbox, Item
+from services.mirror.maps import MapFetcher
+from services.mirror.outputs import OutputConfig, open_recording
+
+log = logging.getLogger("apprentice.mirror")
+
+#: kind -> (key builder, message type); "map" comes from the MapFetcher already decoded.
+PLAIN: dict[str, tuple[Callable[[str], str], Any]] = {
+    "state": (keys.state_key, RobotState),
+    "scan": (keys.scan_key, Scan),
+    "detections": (keys.detections_key, Detections),
+    "features": (keys.features_key, FeatureFrame),
+}
+#: Kinds whose publishers keep a history cache a late subscriber can ask for.
+WITH_HISTORY: dict[str, tuple[Callable[[str], str], Any]] = {
+    "feature-specs": (keys.feature_specs_key, FeatureSpecs),
+    "candidates": (keys.candidates_key, Candidate),
+    "boundaries": (keys.boundaries_key, Boundary),
+    "demo": (keys.demo_key, DemoEvent),
+}
+MESSAGE_TYPES = {kind: kind_type for kind, (_, kind_type) in (PLAIN | WITH_HISTORY).items()}
+
+
+@dataclass(frozen=True)
+class MirrorConfig:
+    """One mirror run: which robot (``*`` for every robot) and where the recording goes."""
+
+    robot: str = "r1"
+    outputs: OutputConfig = field(default_factory=OutputConfig)
+    map_retry: float = 1.0
+    map_timeout: float = 2.0
+
+
+class _Drops:
+    """Counts dropped payloads per key; warns on the first and then every 100th."""
+
+    def __init__(self) -> None:
+        self.counts: Counter[str] = Counter()
+
+    def drop(self, key: str, reason: str) -> None:
+        self.counts[key] += 1
+        n = self.counts[key]
+        if n == 1 or n % 100 == 0:
+            log.warning("dropped a payload on %s (%d so far on that key): %s", key, n, reason)
+
+
+class _Worker:
+    """Decodes inbox items and hands them to the :class:`Mirror`; asks for missing maps."""
+
+    def __init__(self, mirror: Mirror, maps: MapFetcher) -> None:
+        self.mirror = mirror
+        self.maps = maps
+        self.drops = _Drops()
+        self._asked: set[str] = set()
+
+    def process(self, items: list[Item]) -> None:
+        for item in items:
+            if item.kind == "miss":
+                log.warning(
+                    "missed %d sample(s) on %s: the mirror may lack some", item.payload, item.key
+                )
+            elif item.kind == "robot-left":
+                log.info("the robot service of %s left the bus", item.payload)
+            else:
+                self._draw(item)
+
+    def _draw(self, item: Item) -> None:
+        try:
+            robot = keys.robot_of(item.key)
+        except KeyError_ as exc:
+            self.drops.drop(item.key, str(exc))
+            return
+        message = item.payload
+        if isinstance(message, bytes):
+            try:
+                message = decode(message, MESSAGE_TYPES[item.kind])
+            except ProtocolError as exc:
+                self.drops.drop(item.key, str(exc))
+                return
+        try:
+            if not self.mirror.handle(robot, message):
+                self.drops.drop(item.key, "payload names another robot")
+        except Exception:  # a drawing bug must not stop the mirror of every other message
+            log.exception("failed to draw a %s from %s", type(message).__name__, item.key)
+        if item.kind != "map" and robot not in self._asked:
+            self._asked.add(robot)
+            if self.mirror.scene(robot).world is None:
+                self.maps.want(robot)
+
+
+def run(session: zenoh.Session, config: MirrorConfig, stop: threading.Event) -> None:
+    """Mirror ``config.robot`` until ``stop`` is set; the recording is complete on return."""
+    robot = keys.validate_robot(config.robot, wildcard=True)
+    recording = open_recording(config.outputs, name=f"apprentice mirror {robot}")
+    for line in recording.where:
+        log.info("%s", line)
+    if recording.web_url:
+        print(f"Rerun web viewer: {recording.web_url}", flush=True)
+    mirror = Mirror(recording.stream, () if robot == keys.ANY_ROBOT else (robot,))
+    inbox = Inbox()
+    maps = MapFetcher(session, inbox, retry=config.map_retry, timeout=config.map_timeout)
+    worker = _Worker(mirror, maps)
+    declared: list[Any] = []
+    token = None
+    try:
+        token = session.liveliness().declare_token(keys.alive_key(robot, "mirror"))
+        declared.extend(_subscribe(session, robot, inbox, maps))
+        maps.start()
+        if robot != keys.ANY_ROBOT:
+            maps.want(robot)
+        log.info("mirror of %s running", "every robot" if robot == keys.ANY_ROBOT else robot)
+        overflowed = 0
+        while not stop.is_set():
+            if inbox.wait(0.1):
+                worker.process(inbox.take())
+            if inbox.overflowed != overflowed:
+                log.warning(
+                    "the mirror fell behind: %d events dropped", inbox.overflowed - overflowed
+                )
+                overflowed = inbox.overflowed
+    finally:
+        for entity in reversed(declared):
+            entity.undeclare()
+        maps.close()
+        worker.process(inbox.take())  # what arrived before the subscriptions closed
+        mirror.finish()
+        recording.close()
+        if token is not None:
+            token.undeclare()
+        log.info("mirror stopped; recording closed")
+
+
+def _subscribe(session: zenoh.Session, robot: str, inbox: Inbox, maps: MapFetcher) -> list[Any]:
+    """Declare every subscription of the mirror; returns them for undeclaring."""
+    declared: list[Any] = []
+
+    def handler(kind: str) -> Callable[[zenoh.Sample], None]:
+        store = inbox.put_ring if kind in RING_DEPTH else inbox.put
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.PUT:
+                store(kind, str(sample.key_expr), sample.payload.to_bytes())
+
+        return on_sample
+
+    for kind, (key_of, _) in PLAIN.items():
+        declared.append(session.declare_subscriber(key_of(robot), handler(kind)))
+    for kind, (key_of, _) in WITH_HISTORY.items():
+        key = key_of(robot)
+        sub = zext.declare_advanced_subscriber(
+            session,
+            key,
+            handler(kind),
+            history=zext.HistoryConfig(detect_late_publishers=True),
+            recovery=zext.RecoveryConfig(heartbeat=True, periodic_queries=None),
+            subscriber_detection=True,
+        )
+        declared.append(sub)
+        declared.append(sub.sample_miss_listener(_on_miss(inbox, key)))
+
+    def on_robot(sample: zenoh.Sample) -> None:
+        try:
+            who, _ = keys.parse_alive_key(str(sample.key_expr))
+        except KeyError_:
+            return
+        if sample.kind == zenoh.SampleKind.PUT:
+            maps.want(who)  # a robot (re)joined: its world may have changed
+        else:
+            inbox.put("robot-left", str(sample.key_expr), who)
+
+    declared.append(
+        session.liveliness().declare_subscriber(
+            keys.alive_key(robot, "robot"), on_robot, history=True
+        )
+    )
+    return declared
+
+
+def _on_miss(inbox: Inbox, key: str) -> Callable[[zext.Miss], None]:
+    """A miss listener that reports to the worker (which logs it) instead of logging here."""
+
+    def on_miss(miss: zext.Miss) -> None:
+        inbox.put("miss", key, miss.nb)
+
+    return on_miss

@@ -1,0 +1,348 @@
+"""The real mirror service over real in-process Zenoh peers, read back from its .rrd.
+
+One peer runs ``services.mirror.service.run`` saving to a temporary file; another plays
+the robot, feature and segmenter services, publishing real protocol messages on their
+keys (advanced publishers with history where those services use them). After the
+mirror stops, the recording is read back with the Rerun SDK.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+import zenoh.ext as zext
+
+from protocol import keys
+from protocol.messages import (
+    Boundary,
+    Bounds,
+    Candidate,
+    CandidateRef,
+    DemoEnded,
+    DemoStarted,
+    FeatureFrame,
+    FeatureSpec,
+    FeatureSpecs,
+    GripperState,
+    MapObject,
+    Obstacle,
+    Pose2D,
+    RobotState,
+    Scan,
+    Wall,
+    WorldMap,
+    encode,
+)
+from protocol.session import JSON
+from services.mirror.outputs import OutputConfig
+from services.mirror.readback import latest, read_rrd, series
+from services.mirror.service import MirrorConfig, run
+
+SPECS = [
+    FeatureSpec(name="wall.left", unit="m", low=0.0, high=5.0),
+    FeatureSpec(name="wall.right", unit="m", low=0.0, high=5.0),
+]
+
+
+def wait_until(predicate: Callable[[], Any], timeout: float = 10.0, what: str = "") -> Any:
+    """Poll ``predicate`` until it is truthy; fail naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.01)
+    pytest.fail(f"timed out after {timeout} s waiting for {what}")
+
+
+def world(robot: str) -> WorldMap:
+    return WorldMap(
+        robot=robot,
+        world="single-room",
+        bounds=Bounds(xmin=0.0, ymin=0.0, xmax=6.0, ymax=4.0),
+        start=Pose2D(x=0.0, y=1.0, theta=0.0),
+        walls=[Wall(0.0, 0.0, 6.0, 0.0), Wall(0.0, 4.0, 6.0, 4.0)],
+        obstacles=[Obstacle(x=3.0, y=3.0, radius=0.3)],
+        objects=[MapObject(object_id="red-1", color="red", x=5.0, y=2.0, size=0.2)],
+    )
+
+
+class FakeRobotSide:
+    """Publishes as the robot, feature and segmenter services do, for one robot."""
+
+    def __init__(self, session: zenoh.Session, robot: str) -> None:
+        self.robot = robot
+        self.map_queries = 0
+        self._session = session
+        self._closing: list[Any] = []
+
+        def answer(query: zenoh.Query) -> None:
+            self.map_queries += 1
+            query.reply(keys.map_key(robot), encode(world(robot)), encoding=JSON)
+
+        self._closing.append(session.declare_queryable(keys.map_key(robot), answer))
+        block = zenoh.CongestionControl.BLOCK
+        self.plain = {
+            name: session.declare_publisher(
+                key_of(robot),
+                encoding=JSON,
+                congestion_control=block,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
+            for name, key_of in (
+                ("state", keys.state_key),
+                ("scan", keys.scan_key),
+                ("features", keys.features_key),
+                ("candidates", keys.candidates_key),
+            )
+        }
+        self.advanced = {
+            name: zext.declare_advanced_publisher(
+                session,
+                key_of(robot),
+                encoding=JSON,
+                congestion_control=block,
+                cache=zext.CacheConfig(max_samples=1000),
+                publisher_detection=True,
+                sample_miss_detection=zext.MissDetectionConfig(
+                    heartbeat=0.5, sporadic_heartbeat=None
+                ),
+            )
+            for name, key_of in (
+                ("feature-specs", keys.feature_specs_key),
+                ("boundaries", keys.boundaries_key),
+                ("demo", keys.demo_key),
+            )
+        }
+        self._closing.extend(self.plain.values())
+        self._closing.extend(self.advanced.values())
+
+    def matched(self) -> bool:
+        """Whether every plain publisher sees a subscriber (the mirror's)."""
+        return all(p.matching_status for p in self.plain.values())
+
+    def put(self, name: str, message: Any) -> None:
+        publisher = self.plain.get(name) or self.advanced[name]
+        publisher.put(encode(message))
+
+    def put_raw(self, name: str, payload: bytes) -> None:
+        (self.plain.get(name) or self.advanced[name]).put(payload)
+
+    def state(self, t: float) -> None:
+        # Straight along y = 1 at 0.5 m/s, so the pose at any t is known exactly.
+        self.put(
+            "state",
+            RobotState(
+                robot=self.robot,
+                t=t,
+                pose=Pose2D(x=0.5 * t, y=1.0, theta=0.0),
+                v=0.5,
+                omega=0.0,
+                gripper=GripperState(open=t < 3.0),
+            ),
+        )
+
+    def close(self) -> None:
+        for entity in reversed(self._closing):
+            entity.undeclare()
+
+
+def left(t: float) -> float:
+    return round(1.0 + 0.1 * t, 6)
+
+
+def right(i: int) -> float | None:
+    return None if i < 10 else 2.0
+
+
+@pytest.fixture
+def mirror_logs(caplog: pytest.LogCaptureFixture) -> Callable[[str], bool]:
+    caplog.set_level(logging.INFO, logger="apprentice.mirror")
+    return lambda text: any(text in r.getMessage() for r in caplog.records)
+
+
+class RunningMirror:
+    def __init__(self, session: zenoh.Session, config: MirrorConfig) -> None:
+        self.stop = threading.Event()
+        self.error: BaseException | None = None
+
+        def target() -> None:
+            try:
+                run(session, config, self.stop)
+            except BaseException as exc:  # reported by join()
+                self.error = exc
+
+        self.thread = threading.Thread(target=target, name="mirror-under-test")
+        self.thread.start()
+
+    def join(self) -> None:
+        self.stop.set()
+        self.thread.join(timeout=30)
+        assert not self.thread.is_alive(), "the mirror did not stop within 30 s"
+        if self.error is not None:
+            raise self.error
+
+
+@pytest.fixture
+def start_mirror() -> Iterator[Callable[[zenoh.Session, MirrorConfig], RunningMirror]]:
+    started: list[RunningMirror] = []
+
+    def start(session: zenoh.Session, config: MirrorConfig) -> RunningMirror:
+        started.append(RunningMirror(session, config))
+        return started[-1]
+
+    yield start
+    for mirror in started:
+        mirror.stop.set()
+        mirror.thread.join(timeout=30)
+
+
+def mirror_alive(session: zenoh.Session, robot: str) -> bool:
+    return any(
+        r.ok is not None
+        for r in session.liveliness().get(keys.alive_key(robot, "mirror"), timeout=0.5)
+    )
+
+
+def test_mirror_records_map_features_candidates_and_boundaries(
+    peers: Callable[[], zenoh.Session],
+    start_mirror: Callable[[zenoh.Session, MirrorConfig], RunningMirror],
+    mirror_logs: Callable[[str], bool],
+    tmp_path: Path,
+) -> None:
+    bus, mirror_peer = peers(), peers()
+    robot = FakeRobotSide(bus, "r1")
+    rrd = tmp_path / "run.rrd"
+    try:
+        mirror = start_mirror(
+            mirror_peer, MirrorConfig(robot="r1", outputs=OutputConfig(save=rrd), map_retry=0.1)
+        )
+        wait_until(lambda: mirror_alive(bus, "r1"), what="the mirror's liveliness token")
+        wait_until(robot.matched, what="the mirror's subscribers")
+        wait_until(lambda: mirror_logs("drew the map of robot r1"), what="the map to be drawn")
+
+        robot.put("feature-specs", FeatureSpecs(robot="r1", rate=10.0, selected=SPECS))
+        robot.put("demo", DemoStarted(robot="r1", demo="d1", t=0.0, rate=10.0, features=SPECS))
+        for i in range(61):
+            t = round(0.1 * i, 6)
+            robot.state(t)
+            robot.put(
+                "scan",
+                Scan(
+                    robot="r1",
+                    t=t,
+                    angle_min=0.0,
+                    angle_increment=0.5,
+                    range_max=8.0,
+                    ranges=[2.0, 8.0, 3.0],
+                ),
+            )
+            robot.put(
+                "features",
+                FeatureFrame(
+                    robot="r1",
+                    t=t,
+                    seq=i,
+                    values={"wall.left": left(t), "wall.right": right(i)},
+                    demo="d1",
+                ),
+            )
+            if i == 30:  # the segmenter is sure of a boundary a while after it happened
+                robot.put(
+                    "candidates",
+                    Candidate(robot="r1", demo="d1", feature="wall.right", t=1.0, kind="appear"),
+                )
+                robot.put(
+                    "candidates",
+                    Candidate(
+                        robot="r1", demo="d1", feature="wall.left", t=2.0, kind="peak", cost=0.3
+                    ),
+                )
+                robot.put(
+                    "boundaries",
+                    Boundary(
+                        robot="r1",
+                        demo="d1",
+                        index=1,
+                        t=2.0,
+                        features=["wall.left", "wall.right"],
+                        candidates=[
+                            CandidateRef("wall.left", 2.0, "peak"),
+                            CandidateRef("wall.right", 1.0, "appear"),
+                        ],
+                        score=0.7,
+                        quorum=2,
+                    ),
+                )
+            if i == 50:
+                robot.put(
+                    "boundaries",
+                    Boundary(
+                        robot="r1",
+                        demo="d1",
+                        index=2,
+                        t=4.0,
+                        features=["wall.left", "wall.right"],
+                        candidates=[],
+                        score=0.5,
+                        quorum=2,
+                    ),
+                )
+        robot.put("demo", DemoEnded(robot="r1", demo="d1", t=6.0, frames=61))
+        wait_until(lambda: mirror_logs("demo d1 of robot r1 ended"), what="the end of demo d1")
+        wait_until(lambda: mirror_logs("boundary 2 of demo d1 of robot r1"), what="boundary 2")
+        mirror.join()
+    finally:
+        robot.close()
+
+    rec = read_rrd(rrd)
+    # The map, static.
+    assert len(latest(rec["/r1/map/walls"], "LineStrips2D:strips")) == 2
+    assert latest(rec["/r1/map/objects"], "Boxes2D:labels") == ["red-1"]
+    # Boundaries: numbered squares where the robot was at t = 2 and t = 4 (x = 0.5 t).
+    squares = rec["/r1/boundaries"]
+    assert latest(squares, "Boxes2D:labels") == ["1", "2"]
+    assert latest(squares, "Boxes2D:centers") == [
+        pytest.approx([1.0, 1.0]),
+        pytest.approx([2.0, 1.0]),
+    ]
+    assert latest(squares, "Boxes2D:labels", at=3.0) == ["1"]
+    assert latest(squares, "Boxes2D:labels", at=1.0) is None  # cleared at the demo's start
+    # Feature series: every frame's value at its time, gaps where the feature was None.
+    got_left = series(rec["/r1/features/wall.left"])
+    assert [t for t, _ in got_left] == pytest.approx([0.1 * i for i in range(61)])
+    assert [v for _, v in got_left] == pytest.approx([left(round(0.1 * i, 6)) for i in range(61)])
+    got_right = series(rec["/r1/features/wall.right"])
+    assert [v for _, v in got_right] == [right(i) for i in range(61)]
+    # Candidates and boundaries marked on the series at the feature's value then.
+    assert series(rec["/r1/candidates/wall.left"]) == [
+        (pytest.approx(2.0), pytest.approx(left(2.0)))
+    ]
+    assert series(rec["/r1/candidates/wall.right"]) == [(pytest.approx(1.0), 2.0)]
+    assert series(rec["/r1/boundary_marks/wall.left"]) == [
+        (pytest.approx(2.0), pytest.approx(left(2.0))),
+        (pytest.approx(4.0), pytest.approx(left(4.0))),
+    ]
+    # The event log, in time order.
+    texts = [r.get("TextLog:text")[0] for r in rec["/r1/events"]]
+    assert texts[0].startswith("demo d1 started")
+    assert [x for x in texts if x.startswith("boundary")] == [
+        "boundary 1 of demo d1 at t=2.00 s: wall.left, wall.right (quorum 2, score 0.70)",
+        "boundary 2 of demo d1 at t=4.00 s: wall.left, wall.right (quorum 2, score 0.50)",
+    ]
+    assert texts[-1].startswith("demo d1 ended at t=6.00 s after 61 frames")
+    # Pose, path and scan hits in the world frame (beam 1 is at range_max: no hit).
+    assert latest(rec["/r1/robot"], "Arrows2D:origins") == [pytest.approx([3.0, 1.0])]
+    assert len(rec["/r1/path"]) >= 2
+    assert latest(rec["/r1/scan"], "Points2D:positions") == [
+        pytest.approx([5.0, 1.0]),
+        pytest.approx([3.0 + 3.0 * 0.5403023, 1.0 + 3.0 * 0.8414710], abs=1e-5),
+    ]
+    assert series(rec["/r1/gripper/open"])[-1] == (pytest.approx(6.0), 0.0)
