@@ -1,0 +1,120 @@
+"""``apprentice segmenter``: run the online segmenter service for one robot or for all."""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+from collections.abc import Sequence
+
+import msgspec
+
+from protocol import keys
+from protocol.errors import ApprenticeError
+from protocol.messages import SegmenterParams
+from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
+from services.segmenter.service import SegmenterConfig, run
+
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``apprentice segmenter``."""
+    defaults = SegmenterParams()
+    config = SegmenterConfig()
+    parser = argparse.ArgumentParser(
+        prog="apprentice segmenter",
+        description="Segment demonstrations online: subscribe to a robot's feature frames, "
+        "publish per-feature candidates, behavior boundaries (as soon as they are certain) and "
+        "a summary when each demonstration ends. Starting or restarting mid-demonstration "
+        "replays it from the feature service's history and reaches the same boundaries.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument(
+        "--robot",
+        default="r1",
+        metavar="ID|*",
+        help="robot to serve, or '*' for every robot on the bus",
+    )
+    parser.add_argument(
+        "--window",
+        type=int,
+        default=defaults.window,
+        metavar="N",
+        help="samples in the sliding variance window (the paper's value is the default)",
+    )
+    parser.add_argument(
+        "--tolerance",
+        type=float,
+        default=defaults.tolerance,
+        metavar="S",
+        help="seconds within which candidates of different features agree on one boundary",
+    )
+    parser.add_argument(
+        "--min-agree",
+        type=int,
+        default=defaults.min_agree,
+        metavar="K",
+        help="different features whose candidates must agree (drops where fewer hold data)",
+    )
+    parser.add_argument(
+        "--idle-timeout",
+        type=float,
+        default=config.idle_timeout,
+        metavar="S",
+        help="wall seconds without a frame after which an open demonstration is finished "
+        "(summary published, logged as timed out)",
+    )
+    parser.add_argument(
+        "--end-grace",
+        type=float,
+        default=config.end_grace,
+        metavar="S",
+        help="wall seconds to wait for late frames after DemoEnded, or for DemoEnded after the "
+        "frames moved on, before finishing a demonstration",
+    )
+    parser.add_argument(
+        "--log-level", default="INFO", type=str.upper, choices=LOG_LEVELS, help="log verbosity"
+    )
+    add_zenoh_arguments(parser)
+    return parser
+
+
+def config_from_args(args: argparse.Namespace) -> SegmenterConfig:
+    """The typed config of parsed arguments; a bad value raises ApprenticeError saying why."""
+    try:
+        params = msgspec.convert(
+            {"window": args.window, "tolerance": args.tolerance, "min_agree": args.min_agree},
+            SegmenterParams,
+        )
+    except msgspec.ValidationError as exc:
+        raise ApprenticeError(
+            f"invalid segmenter parameter: {exc} (expected window 2..1000, tolerance in "
+            "(0, 1000] seconds, min-agree 1..64)"
+        ) from None
+    keys.validate_robot(args.robot, wildcard=True)
+    return SegmenterConfig(
+        robot=args.robot,
+        params=params,
+        idle_timeout=args.idle_timeout,
+        end_grace=args.end_grace,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv``, join the bus and serve until SIGINT or SIGTERM."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=args.log_level,
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    config = config_from_args(args)
+    stop = stop_event()
+    with open_session(options_from_args(args)) as session:
+        run(session, config, stop)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

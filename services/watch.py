@@ -1,0 +1,260 @@
+"""``apprentice watch``: print boundary and demonstration events of the bus as they arrive.
+
+A remote, read-only subscriber: advanced subscribers with history (late-publisher
+detection) and heartbeat recovery on ``boundaries_key`` and ``demo_key``, so a watcher
+that joins late first prints what the publishers still hold in their caches (the
+current demonstration, and earlier ones as far as the caches reach), then the live
+events. Events are deduplicated (a restarted segmenter publishes a demonstration's
+boundaries again): boundaries by (robot, demo, index), lifecycle events by (robot, demo,
+kind). Missed samples (miss detection) are reported on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import queue
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, TextIO
+
+import zenoh
+import zenoh.ext as zext
+
+from protocol import keys
+from protocol.errors import ApprenticeError, ProtocolError
+from protocol.messages import (
+    Boundary,
+    DemoEnded,
+    DemoEvent,
+    DemoStarted,
+    DemoSummary,
+    decode,
+    to_builtins,
+)
+from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
+
+log = logging.getLogger("apprentice.watch")
+
+LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
+
+Event = Boundary | DemoStarted | DemoEnded | DemoSummary
+
+
+@dataclass(frozen=True)
+class WatchConfig:
+    """What ``apprentice watch`` prints and when it stops."""
+
+    robot: str = "r1"
+    json: bool = False
+    count: int | None = None
+    timeout: float | None = None
+
+    def __post_init__(self) -> None:
+        keys.validate_robot(self.robot, wildcard=True)
+        if self.count is not None and self.count < 1:
+            raise ApprenticeError(f"--count must be at least 1, got {self.count}")
+        if self.timeout is not None and not self.timeout > 0:
+            raise ApprenticeError(
+                f"--timeout must be a positive number of seconds, got {self.timeout}"
+            )
+
+
+def event_id(event: Event) -> tuple[str, str, str]:
+    """What makes an event unique: (robot, demo, ``boundary <index>`` or the event kind)."""
+    if isinstance(event, Boundary):
+        return event.robot, event.demo, f"boundary {event.index}"
+    kind = {DemoStarted: "started", DemoEnded: "ended", DemoSummary: "summary"}[type(event)]
+    return event.robot, event.demo, kind
+
+
+def format_event(event: Event) -> list[str]:
+    """The readable line(s) for one event (a summary gets one more line per segment)."""
+    head = f"{event.robot} {event.demo} "
+    if isinstance(event, Boundary):
+        return [
+            f"{head} boundary {event.index} at t={event.t:.2f} s  "
+            f"{'+'.join(event.features) or '-'}  score {event.score:.2f}"
+        ]
+    if isinstance(event, DemoStarted):
+        names = ", ".join(spec.name for spec in event.features) or "no features"
+        label = f" ({event.name})" if event.name else ""
+        return [f"{head} started{label} at t={event.t:.2f} s  {names} at {event.rate:g} Hz"]
+    if isinstance(event, DemoEnded):
+        where = f"  log {event.log}" if event.log else ""
+        return [f"{head} ended at t={event.t:.2f} s after {event.frames} frames{where}"]
+    lines = [
+        f"{head} summary  {len(event.boundaries)} boundaries, {len(event.segments)} segments, "
+        f"t={event.t_start:.2f}-{event.t_end:.2f} s  (window {event.params.window}, "
+        f"tolerance {event.params.tolerance:g} s, min agree {event.params.min_agree})"
+    ]
+    for segment in event.segments:
+        lines.append(
+            f"    segment {segment.index}  t={segment.t_start:.2f}-{segment.t_end:.2f} s  "
+            f"{'+'.join(segment.features) or '-'}"
+        )
+    return lines
+
+
+def run(
+    session: zenoh.Session,
+    config: WatchConfig,
+    stop: threading.Event,
+    *,
+    out: TextIO | None = None,
+    err: TextIO | None = None,
+) -> int:
+    """Print events until ``stop``, ``config.timeout`` or ``config.count`` boundaries.
+
+    Returns how many distinct boundaries were printed.
+    """
+    out = out or sys.stdout
+    err = err or sys.stderr
+    inbox: queue.SimpleQueue[tuple[str, str, Any]] = queue.SimpleQueue()
+
+    def received(sample: zenoh.Sample) -> None:
+        inbox.put(("sample", str(sample.key_expr), sample.payload.to_bytes()))
+
+    def missed(key: str) -> Callable[[zext.Miss], None]:
+        return lambda miss: inbox.put(("miss", key, (miss.nb, str(miss.source.zid))))
+
+    subscribers: list[Any] = []
+    listeners: list[Any] = []
+    deadline = None if config.timeout is None else time.monotonic() + config.timeout
+    try:
+        for key in (keys.demo_key(config.robot), keys.boundaries_key(config.robot)):
+            subscriber = zext.declare_advanced_subscriber(
+                session,
+                key,
+                received,
+                history=zext.HistoryConfig(detect_late_publishers=True),
+                recovery=zext.RecoveryConfig(heartbeat=True, periodic_queries=None),
+                subscriber_detection=True,
+            )
+            subscribers.append(subscriber)
+            listeners.append(subscriber.sample_miss_listener(missed(key)))
+        return _print_loop(inbox, config, stop, deadline, out, err)
+    finally:
+        for listener in listeners:
+            listener.undeclare()
+        for subscriber in subscribers:
+            subscriber.undeclare()
+
+
+def _print_loop(
+    inbox: queue.SimpleQueue[tuple[str, str, Any]],
+    config: WatchConfig,
+    stop: threading.Event,
+    deadline: float | None,
+    out: TextIO,
+    err: TextIO,
+) -> int:
+    seen: set[tuple[str, str, str]] = set()
+    boundaries = 0
+    while not stop.is_set():
+        if config.count is not None and boundaries >= config.count:
+            break
+        wait = 0.1 if deadline is None else min(0.1, deadline - time.monotonic())
+        if wait <= 0:
+            break
+        try:
+            kind, key, payload = inbox.get(timeout=wait)
+        except queue.Empty:
+            continue
+        if kind == "miss":
+            nb, source = payload
+            print(
+                f"apprentice watch: warning: missed {nb} sample(s) on {key} from publisher "
+                f"{source}",
+                file=err,
+                flush=True,
+            )
+            continue
+        event = _decode(key, payload, err)
+        if event is None or event_id(event) in seen:
+            continue
+        seen.add(event_id(event))
+        boundaries += isinstance(event, Boundary)
+        if config.json:
+            print(json.dumps(to_builtins(event), separators=(",", ":")), file=out, flush=True)
+        else:
+            print("\n".join(format_event(event)), file=out, flush=True)
+    return boundaries
+
+
+def _decode(key: str, payload: bytes, err: TextIO) -> Event | None:
+    try:
+        if key.endswith("/boundaries"):
+            keys.parse_boundaries_key(key)
+            return decode(payload, Boundary)
+        keys.parse_demo_key(key)
+        return decode(payload, DemoEvent)
+    except (ProtocolError, ApprenticeError) as exc:
+        print(
+            f"apprentice watch: warning: unreadable payload on {key}: {exc}", file=err, flush=True
+        )
+        return None
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``apprentice watch``."""
+    parser = argparse.ArgumentParser(
+        prog="apprentice watch",
+        description="Print behavior boundaries and demonstration events (started, ended, "
+        "summary with segments) as they arrive, one readable line each or JSON lines. "
+        "Joining late prints the current demonstration's history first; duplicates are "
+        "dropped; missed samples are reported on stderr.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    parser.add_argument("--robot", default="r1", metavar="ID|*", help="robot to watch, or '*'")
+    parser.add_argument(
+        "--json", action="store_true", help="print each event as one JSON object per line"
+    )
+    parser.add_argument(
+        "--count",
+        type=int,
+        default=None,
+        metavar="N",
+        help="exit 0 after N distinct boundaries (exit 1 if --timeout comes first)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="exit after S seconds (default: run until Ctrl-C)",
+    )
+    parser.add_argument(
+        "--log-level", default="WARNING", type=str.upper, choices=LOG_LEVELS, help="log verbosity"
+    )
+    add_zenoh_arguments(parser)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv``, join the bus and print events; 1 if ``--count`` was not reached."""
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(
+        level=args.log_level,
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    config = WatchConfig(robot=args.robot, json=args.json, count=args.count, timeout=args.timeout)
+    stop = stop_event()
+    with open_session(options_from_args(args)) as session:
+        printed = run(session, config, stop)
+    if config.count is not None and printed < config.count and not stop.is_set():
+        print(
+            f"apprentice watch: {printed} of {config.count} boundaries within {config.timeout:g} s",
+            file=sys.stderr,
+        )
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
