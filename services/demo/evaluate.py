@@ -69,8 +69,8 @@ class Outcome:
         return next(m for m in self.methods if m.method == name)
 
 
-def named_options() -> Mapping[str, Mapping[str, Any]]:
-    """The segmenter's named improvement options (name -> constructor keywords), if any."""
+def named_options() -> Mapping[str, Any]:
+    """The segmenter's named improvement options (name -> object with ``run``), if any."""
     try:
         options = importlib.import_module("services.segmenter.options")
     except ImportError:  # no options module: only the paper's parameters are reported
@@ -108,12 +108,11 @@ def evaluate(
         abs(a - b) < 1e-9 for a, b in zip(offline, live, strict=True)
     )
     methods = [MethodScore(PAPER, live, score(truth, live, margin), "live, on the bus")]
-    for name, kwargs in named_options().items():
-        times, _ = segment_offline(log.header, frames, **kwargs)
+    for name, option in named_options().items():
+        found = option.run(list(log.header.features), frames)
+        times = [float(b.t) for b in found.boundaries]
         methods.append(
-            MethodScore(
-                f"option {name}", times, score(truth, times, margin), "offline on the written log"
-            )
+            MethodScore(f"option {name}", times, score(truth, times, margin), option.description)
         )
     for result in baselines.run_all(list(log.header.features), frames, log.header.rate):
         methods.append(
