@@ -1,0 +1,1 @@
+"""The robot service: the MuJoCo world of ``sim/`` on the Zenoh bus (``apprentice robot``)."""

@@ -1,0 +1,167 @@
+"""The robot service's side of the bus: publishers, command queryables, feature watch.
+
+Zenoh callbacks only decode and hand over: a command (with its query, to be answered
+by the simulation thread) goes into a FIFO, a feature frame's time and the feature
+service's presence are kept as latest values. Every callback sets ``wake`` so the
+simulation loop reacts at once instead of at its next poll.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+import zenoh
+
+from protocol import keys
+from protocol.errors import ProtocolError
+from protocol.messages import (
+    CommandReply,
+    FeatureFrame,
+    GripperCommand,
+    StopCommand,
+    WaypointsCommand,
+    decode,
+    encode,
+)
+from protocol.session import JSON
+
+log = logging.getLogger("apprentice.robot")
+
+#: The commands this service serves, by queryable name.
+COMMAND_TYPES: dict[str, type] = {
+    "waypoints": WaypointsCommand,
+    "stop": StopCommand,
+    "gripper": GripperCommand,
+}
+
+
+@dataclass
+class Request:
+    """A query waiting for the simulation thread: a decoded command, or ``None`` for the map."""
+
+    query: zenoh.Query
+    key: str
+    command: Any | None
+
+
+def reply(request: Request, answer: CommandReply) -> None:
+    """Answer a command: ``reply`` when accepted, ``reply_err`` with the reason when not."""
+    with request.query as query:  # leaving the block finalises the query
+        if answer.accepted:
+            query.reply(request.key, encode(answer), encoding=JSON)
+        else:
+            query.reply_err(encode(answer), encoding=JSON)
+
+
+class Bus:
+    """Declares everything the robot service puts on Zenoh; :meth:`close` undeclares it."""
+
+    def __init__(self, session: zenoh.Session, robot: str, *, blocking: bool) -> None:
+        self.robot = robot
+        self.requests: queue.Queue[Request] = queue.Queue()
+        self.wake = threading.Event()
+        self.frame_t: float | None = None  # sim time of the newest feature frame
+        self.features_alive: set[str] = set()
+        self.features_joined = False  # a feature service appeared since last looked
+        congestion = zenoh.CongestionControl.BLOCK if blocking else zenoh.CongestionControl.DROP
+        self._declared: list[Any] = []
+
+        def publisher(key: str) -> zenoh.Publisher:
+            pub = session.declare_publisher(
+                key,
+                encoding=JSON,
+                congestion_control=congestion,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
+            self._declared.append(pub)
+            return pub
+
+        self.state = publisher(keys.state_key(robot))
+        self.detections = publisher(keys.detections_key(robot))
+        self.scan = publisher(keys.scan_key(robot))
+        for name, kind in COMMAND_TYPES.items():
+            key = keys.cmd_key(robot, name)
+            self._declared.append(session.declare_queryable(key, self._on_command(key, kind)))
+        map_key = keys.map_key(robot)
+        self._declared.append(session.declare_queryable(map_key, self._on_map(map_key)))
+        self._declared.append(session.declare_subscriber(keys.features_key(robot), self._on_frame))
+        self._declared.append(
+            session.liveliness().declare_subscriber(
+                keys.alive_key(robot, "features"), self._on_features_alive, history=True
+            )
+        )
+        self._declared.append(session.liveliness().declare_token(keys.alive_key(robot, "robot")))
+
+    # --- callbacks (Zenoh's dispatch thread: never block here) -------------------------
+
+    def _on_command(self, key: str, kind: type) -> Any:
+        def handle(query: zenoh.Query) -> None:
+            payload = query.payload.to_bytes() if query.payload is not None else b""
+            try:
+                command: Any = decode(payload, kind)
+            except ProtocolError as exc:
+                log.warning("refused a command on %s: %s", key, exc)
+                with query:
+                    query.reply_err(
+                        encode(CommandReply(accepted=False, reason=str(exc))), encoding=JSON
+                    )
+                return
+            self.requests.put(Request(query, key, command))
+            self.wake.set()
+
+        return handle
+
+    def _on_map(self, key: str) -> Any:
+        def handle(query: zenoh.Query) -> None:
+            self.requests.put(Request(query, key, None))
+            self.wake.set()
+
+        return handle
+
+    def _on_frame(self, sample: zenoh.Sample) -> None:
+        try:
+            frame = decode(sample.payload.to_bytes(), FeatureFrame)
+        except ProtocolError as exc:
+            log.warning(
+                "dropped a feature frame on %s: %s (field %s)", sample.key_expr, exc, exc.field
+            )
+            return
+        if self.frame_t is None or frame.t > self.frame_t:
+            self.frame_t = frame.t
+        self.wake.set()
+
+    def _on_features_alive(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        if sample.kind == zenoh.SampleKind.PUT:
+            self.features_alive.add(key)
+            self.features_joined = True
+            log.info("feature service %s is alive: stepping in lockstep with its frames", key)
+        else:
+            self.features_alive.discard(key)
+            log.info("feature service %s is gone", key)
+        self.wake.set()
+
+    # --- publishing ------------------------------------------------------------------
+
+    def publish(self, publisher: zenoh.Publisher, message: Any) -> None:
+        """Encode and put one message."""
+        publisher.put(encode(message))
+
+    def close(self) -> None:
+        """Undeclare everything, newest first; answer any query still waiting."""
+        for item in reversed(self._declared):
+            try:
+                item.undeclare()
+            except zenoh.ZError as exc:  # the session may already be closing
+                log.debug("undeclare failed: %s", exc)
+        self._declared.clear()
+        while True:
+            try:
+                request = self.requests.get_nowait()
+            except queue.Empty:
+                break
+            reply(request, CommandReply(accepted=False, reason="the robot service is stopping"))

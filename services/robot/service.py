@@ -1,0 +1,151 @@
+"""The robot service loop: steps the simulation on its clock and publishes what it senses.
+
+Every control period the loop answers waiting commands, steps the physics, and on the
+sensor ticks publishes (same ``t``): at 20 Hz ``state``; at 10 Hz ``state``, then
+``detections``, then ``scan`` (the feature service builds a frame when a tick's scan
+arrives). Real time (scaled by ``speed``) always runs. ``max_speed`` steps only while
+the robot has work, and holds back while the newest feature frame is ``lead`` sim
+seconds behind, as long as a feature service for this robot is alive.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+
+import zenoh
+
+from protocol.errors import ApprenticeError
+from protocol.messages import CommandReply, encode
+from protocol.session import JSON
+from services.robot.bus import Bus, Request, reply
+from services.robot.config import RobotConfig
+from sim.errors import CommandRejected
+from sim.simulation import CONTROL_PERIOD, Simulation
+from sim.worlds import load
+
+log = logging.getLogger("apprentice.robot")
+
+#: Ticks (control periods) between state messages (20 Hz) and between scans (10 Hz).
+STATE_EVERY = round(0.05 / CONTROL_PERIOD)
+SCAN_EVERY = round(0.1 / CONTROL_PERIOD)
+#: While idle in max-speed, the last state is repeated this often (wall s) for late joiners.
+IDLE_STATE_PERIOD = 1.0
+
+
+def run(session: zenoh.Session, config: RobotConfig, stop: threading.Event) -> None:
+    """Run the robot of ``config`` on ``session`` until ``stop`` is set."""
+    world = load(config.world, **dict(config.world_params))
+    sim = Simulation(world, seed=config.seed, cruise=config.cruise)
+    bus = Bus(session, config.robot, blocking=config.max_speed)
+    mode = "max speed" if config.max_speed else f"{config.speed:g}x real time"
+    log.info("robot %s in world %s, %s", config.robot, config.world, mode)
+    try:
+        _publish_tick(sim, bus, config.robot)
+        if config.max_speed:
+            _run_max_speed(sim, bus, config, stop)
+        else:
+            _run_real_time(sim, bus, config, stop)
+    finally:
+        bus.close()
+        log.info("robot %s stopped at sim time %.2f s", config.robot, sim.t)
+
+
+def _run_real_time(sim: Simulation, bus: Bus, config: RobotConfig, stop: threading.Event) -> None:
+    wall0, sim0 = time.monotonic(), sim.t
+    while not stop.is_set():
+        _answer(sim, bus, config.robot)
+        target = sim0 + (time.monotonic() - wall0) * config.speed
+        steps = 0
+        while sim.t + CONTROL_PERIOD <= target + 1e-9 and not stop.is_set():
+            _step(sim, bus, config.robot)
+            steps += 1
+            if steps % SCAN_EVERY == 0:
+                _answer(sim, bus, config.robot)  # stay responsive when catching up
+        lag = sim0 + (time.monotonic() - wall0) * config.speed - sim.t
+        if lag > 1.0:  # slower than real time: do not try to make up for the past
+            log.warning("simulation %.1f s behind real time: dropping the backlog", lag)
+            wall0, sim0 = time.monotonic(), sim.t
+        bus.wake.wait(max(0.0, (CONTROL_PERIOD - lag) / config.speed))
+        bus.wake.clear()
+
+
+def _run_max_speed(sim: Simulation, bus: Bus, config: RobotConfig, stop: threading.Event) -> None:
+    last_state = time.monotonic()
+    while not stop.is_set():
+        if _answer(sim, bus, config.robot):
+            # A burst of commands (a scripted teacher) lands at one sim instant.
+            deadline = time.monotonic() + config.settle
+            while time.monotonic() < deadline and not stop.is_set():
+                bus.wake.wait(deadline - time.monotonic())
+                bus.wake.clear()
+                if _answer(sim, bus, config.robot):
+                    deadline = time.monotonic() + config.settle
+        if bus.features_joined:
+            # A feature service that just appeared has seen nothing yet: count from now.
+            bus.features_joined = False
+            bus.frame_t = max(bus.frame_t or 0.0, sim.t)
+        held_back = bool(bus.features_alive) and sim.t >= (bus.frame_t or 0.0) + config.lead
+        if sim.busy and not held_back:
+            _step(sim, bus, config.robot)
+            last_state = time.monotonic()
+            continue
+        if not sim.busy and time.monotonic() - last_state > IDLE_STATE_PERIOD:
+            bus.publish(bus.state, sim.state(config.robot))
+            last_state = time.monotonic()
+        bus.wake.wait(0.1)
+        bus.wake.clear()
+
+
+def _step(sim: Simulation, bus: Bus, robot: str) -> None:
+    sim.step()
+    if sim.ticks % STATE_EVERY == 0:
+        _publish_tick(sim, bus, robot)
+
+
+def _publish_tick(sim: Simulation, bus: Bus, robot: str) -> None:
+    """State at every 20 Hz tick; on 10 Hz ticks also detections, then scan (same t)."""
+    bus.publish(bus.state, sim.state(robot))
+    if sim.ticks % SCAN_EVERY == 0:
+        bus.publish(bus.detections, sim.detections_message(robot))
+        bus.publish(bus.scan, sim.scan_message(robot))
+
+
+def _answer(sim: Simulation, bus: Bus, robot: str) -> bool:
+    """Carry out and answer every waiting request; True if there was any."""
+    handled = False
+    while True:
+        try:
+            request = bus.requests.get_nowait()
+        except queue.Empty:
+            return handled
+        handled = True
+        _handle(sim, request, robot)
+
+
+def _handle(sim: Simulation, request: Request, robot: str) -> None:
+    if request.command is None:  # the map
+        with request.query as query:
+            query.reply(request.key, encode(sim.map(robot)), encoding=JSON)
+        return
+    try:
+        answer = sim.command(request.command)
+        log.info("accepted %s", _describe(request.command))
+    except CommandRejected as exc:
+        answer = CommandReply(accepted=False, reason=str(exc))
+        log.info("refused %s: %s", _describe(request.command), exc)
+    except ApprenticeError as exc:  # any other error we raise on purpose: refuse, keep running
+        answer = CommandReply(accepted=False, reason=str(exc))
+        log.warning("refused %s: %s", _describe(request.command), exc)
+    reply(request, answer)
+
+
+def _describe(command: object) -> str:
+    name = type(command).__name__
+    action = getattr(command, "action", "")
+    points = getattr(command, "points", None)
+    extra = f" {len(points)} point(s)" if points else ""
+    queued = " (queued)" if getattr(command, "queued", False) else ""
+    return f"{name} {action}{extra}{queued}".strip()

@@ -1,0 +1,153 @@
+"""The laser range finder and the camera model, both ray casts against the world's geoms.
+
+Both look only at geom groups 0 (walls, obstacles) and 1 (boxes): the robot's own geoms
+are in groups 2 and 3, so no ray ever stops on the robot (``bodyexclude`` could skip just
+one body, and the robot has several).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import mujoco
+import numpy as np
+import numpy.typing as npt
+
+from protocol.messages import Detection
+from sim.robot import GROUP_OBJECTS, GROUP_WORLD
+
+#: Ray filter: 1 for each geom group a sensor sees (mjNGROUP = 6 groups).
+WORLD_GROUPS = np.zeros(6, dtype=np.uint8)
+WORLD_GROUPS[[GROUP_WORLD, GROUP_OBJECTS]] = 1
+
+
+class Laser:
+    """A planar laser: ``beams`` rays over ``fov`` radians centred ahead, noisy ranges."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        *,
+        site: str = "laser",
+        beams: int = 181,
+        fov: float = math.pi,
+        range_max: float = 8.0,
+        noise: float = 0.01,
+        rng: np.random.Generator | None = None,
+    ) -> None:
+        self.model, self.data = model, data
+        self.site = model.site(site).id
+        self.beams, self.range_max, self.noise = beams, range_max, noise
+        self.angle_min = -fov / 2
+        self.angle_increment = fov / (beams - 1) if beams > 1 else 0.0
+        angles = self.angle_min + self.angle_increment * np.arange(beams)
+        # Beam directions in the sensor frame; rotated into the world frame per scan so a
+        # tilting chassis tilts the scan plane, as on a real robot.
+        self._local = np.stack([np.cos(angles), np.sin(angles), np.zeros(beams)], axis=1)
+        self._rng = rng if rng is not None else np.random.default_rng(0)
+        self._geomid = np.zeros(beams, dtype=np.int32)
+        self._dist = np.zeros(beams, dtype=np.float64)
+
+    def scan(self) -> npt.NDArray[np.float64]:
+        """One scan: ``beams`` ranges in metres; a beam that hits nothing reads ``range_max``."""
+        d = self.data
+        origin = d.site_xpos[self.site].copy()
+        rot = d.site_xmat[self.site].reshape(3, 3)
+        vec = (self._local @ rot.T).reshape(-1)
+        # One C call for every beam; flg_static=1 so the walls (static, on the world body)
+        # count, bodyexclude=-1 because the group filter already hides the robot, and the
+        # cutoff stops the search at the sensor's range.
+        mujoco.mj_multiRay(
+            self.model,
+            d,
+            origin,
+            vec,
+            WORLD_GROUPS,
+            1,
+            -1,
+            self._geomid,
+            self._dist,
+            None,
+            self.beams,
+            self.range_max,
+        )
+        hit = (self._geomid >= 0) & (self._dist >= 0) & (self._dist <= self.range_max)
+        ranges = np.full(self.beams, self.range_max)
+        noisy = self._dist[hit] + self._rng.normal(0.0, self.noise, int(hit.sum()))
+        ranges[hit] = np.clip(noisy, 0.0, self.range_max)
+        return ranges
+
+
+class Camera:
+    """Reports the colored boxes in view: inside the field of view, in range, not occluded."""
+
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        data: mujoco.MjData,
+        boxes: Iterable[tuple[str, str]],
+        *,
+        site: str = "camera",
+        fov: float = math.radians(60),
+        range_max: float = 4.0,
+    ) -> None:
+        self.model, self.data = model, data
+        self.site = model.site(site).id
+        self.fov, self.range_max = fov, range_max
+        self._boxes = [
+            (object_id, color, model.body(object_id).id, model.geom(object_id).id)
+            for object_id, color in boxes
+        ]
+        self._geomid = np.zeros(1, dtype=np.int32)
+
+    def detections(
+        self, pose: tuple[float, float, float], exclude: str | None = None
+    ) -> list[Detection]:
+        """Boxes seen from the robot at ``pose``; ``exclude`` (the held box) is never reported.
+
+        Bearing (robot frame, radians) and distance (metres, horizontal) are measured from
+        the robot's pose; the field of view and the occlusion rays from the camera.
+        """
+        d = self.data
+        cam = d.site_xpos[self.site]
+        cam_heading = pose[2]
+        out: list[Detection] = []
+        for object_id, color, body, geom in self._boxes:
+            if object_id == exclude:
+                continue
+            bx, by, bz = d.xpos[body]
+            distance = math.hypot(bx - pose[0], by - pose[1])
+            if distance > self.range_max:
+                continue
+            view = math.atan2(by - cam[1], bx - cam[0]) - cam_heading
+            view = (view + math.pi) % (2 * math.pi) - math.pi
+            if abs(view) > self.fov / 2:
+                continue
+            if not self._visible(cam, np.array([bx, by, bz]), geom):
+                continue
+            bearing = math.atan2(by - pose[1], bx - pose[0]) - pose[2]
+            bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
+            out.append(Detection(object_id, color, bearing, distance))
+        return out
+
+    def _visible(self, cam: np.ndarray, center: np.ndarray, geom: int) -> bool:
+        """True when a ray from the camera to the box centre or one of its sides hits it first."""
+        size = float(self.model.geom_size[geom][0])
+        los = center - cam
+        side = np.array([-los[1], los[0], 0.0])
+        norm = np.linalg.norm(side)
+        side = side / norm * size * 0.8 if norm > 0 else side
+        for target in (center, center + side, center - side):
+            vec = target - cam
+            length = float(np.linalg.norm(vec))
+            if length <= 0:
+                return True
+            # mj_ray returns the distance in units of |vec|: normalise to read metres.
+            dist = mujoco.mj_ray(
+                self.model, self.data, cam, vec / length, WORLD_GROUPS, 1, -1, self._geomid
+            )
+            if self._geomid[0] == geom and 0 <= dist <= length + size:
+                return True
+        return False
