@@ -118,6 +118,7 @@ class Segmenter:
         self.window = window
         self.tolerance = float(tolerance)
         self.min_agree = min_agree
+        self._centre = pipeline.centre_offset(window)
         self._period = period
         self._names = frozenset(spec.name for spec in self._specs)
         # Streaming state.
@@ -135,9 +136,10 @@ class Segmenter:
         self._sends = [
             (spec.name, s.send) for spec, s in zip(self._specs, self._streams, strict=True)
         ]
-        self._fuser = Fuser(
+        self._fuser = fuser = Fuser(
             len(self._specs), min_agree, self.tolerance, ValidityIndex(self._times, runs)
         )
+        self._pending = fuser.pending
         self._finished = False
 
     @classmethod
@@ -181,47 +183,66 @@ class Segmenter:
         values = frame.values
         if not values.keys() <= self._names:
             raise SegmenterError(_unknown_message(t, values, self._names))
+        self._last_t = t
         times = self._times
         times.append(t)
         n = len(times) - 1
-        self._last_t = t
-        bound = n + 1
+        get = values.get
+        # Sample index below which no candidate can still come: peaks of later samples
+        # lie at least `centre` samples back, an open rising plateau may hold one.
+        bound = n + 1 - self._centre
         for name, send in self._sends:
-            b = send(values.get(name))
+            b = send(get(name))
             if b < bound:
                 bound = b
         if n == 1 and self._period is None:
             self._period = t - times[0]
-        if not self._raw and not self._waiting and not self._fuser.pending:
-            return Update()
-        known_until = times[bound if bound > 0 else 0] if bound <= n else _INF
-        return self._advance(known_until, t)
+        update = Update([], [])
+        if self._raw:
+            self._collect()
+        waiting = self._waiting
+        if waiting:
+            known_until = times[bound if bound > 0 else 0] if bound <= n else _INF
+            if waiting[0][0] < known_until:
+                self._emit(known_until, update.candidates)
+        pending = self._pending
+        if pending and pending[0].t + self.tolerance <= t:
+            known_until = times[bound if bound > 0 else 0] if bound <= n else _INF
+            self._fuser.decide(known_until, t, update.boundaries)
+        return update
 
     def finish(self) -> Update:
         """End the demonstration: close every feature's last run and flush everything."""
         if self._finished:
             raise SegmenterError("finish() called twice: a Segmenter serves one demonstration")
         self._finished = True
+        self._last_t = _INF  # refuse every later push
         for stream in self._streams:
             with contextlib.suppress(StopIteration):
                 stream.throw(pipeline.Finish())
-        return self._advance(_INF, _INF)
+        update = Update([], [])
+        self._collect()
+        self._emit(_INF, update.candidates)
+        self._fuser.decide(_INF, _INF, update.boundaries)
+        return update
 
-    def _advance(self, known_until: float, valid_until: float) -> Update:
+    def _collect(self) -> None:
+        """Move the pipelines' new candidates into the heap that orders them."""
         times = self._times
         waiting = self._waiting
         for name, index, kind, cost in self._raw:
             heapq.heappush(waiting, (times[index], name, kind, cost))
         self._raw.clear()
-        update = Update()
-        fuser = self._fuser
+
+    def _emit(self, known_until: float, out: list[CandidatePoint]) -> None:
+        """Emit, in order, every waiting candidate before ``known_until`` (now final)."""
+        waiting = self._waiting
+        add = self._pending.append
         while waiting and waiting[0][0] < known_until:
             t, name, kind, cost = heapq.heappop(waiting)
             cand = CandidatePoint(name, t, _kind(kind), cost)
-            update.candidates.append(cand)
-            fuser.add(cand)
-        fuser.decide(known_until, valid_until, update.boundaries)
-        return update
+            out.append(cand)
+            add(cand)
 
     def _refuse(self, frame: FeatureFrame) -> None:
         if self._finished:
@@ -290,7 +311,9 @@ class Segmenter:
             )
         n = t.size
         specs = self._specs
-        valid = np.zeros((len(specs), n), dtype=bool)
+        empty = np.empty(0, dtype=np.int64)
+        runs = [(empty, empty) for _ in specs]
+        counts = np.arange(1, n + 1, dtype=np.float64)  # shared by every feature's mean
         parts_t, parts_f, parts_k, parts_c = [], [], [], []
         # Rank of each feature by name: candidates sort by (t, feature name, kind).
         rank = {name: r for r, name in enumerate(sorted(spec.name for spec in specs))}
@@ -304,8 +327,8 @@ class Segmenter:
                 raise SegmenterError(
                     f"values for {spec.name!r} have shape {column.shape}, expected {t.shape} like t"
                 )
-            found = pipeline.batch_candidates(column, spec.low, spec.high, self.window)
-            valid[f] = found.valid
+            found = pipeline.batch_candidates(column, spec.low, spec.high, self.window, counts)
+            runs[f] = (found.run_start, found.run_end)
             parts_t.append(t[found.index])
             parts_f.append(np.full(found.index.size, rank[spec.name], dtype=np.int64))
             parts_k.append(found.kind)
@@ -333,7 +356,7 @@ class Segmenter:
             cand_t,
             by_rank[cand_f],
             t,
-            valid,
+            runs,
             min_agree=self.min_agree,
             tolerance=self.tolerance,
         )

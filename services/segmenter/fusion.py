@@ -76,21 +76,23 @@ def make_boundary(
     index: int, cluster: Sequence[CandidatePoint], n_valid: int, quorum: int, tolerance: float
 ) -> BoundaryPoint:
     """The boundary a cluster (time-ordered, enough features agreeing) becomes."""
-    earliest: dict[str, float] = {}
+    features: list[str] = []
+    earliest: list[float] = []
     for cand in cluster:
-        if cand.feature not in earliest:
-            earliest[cand.feature] = cand.t
-    times = list(earliest.values())
+        if cand.feature not in features:  # a handful of features: a list is fastest
+            features.append(cand.feature)
+            earliest.append(cand.t)
     total = 0.0
-    for t in times:
+    for t in earliest:
         total += t
-    agreeing = len(times)
-    spread = max(times) - min(times)
+    agreeing = len(features)
+    # Cluster times ascend, so the earliest times do too: spread is last minus first.
+    spread = earliest[-1] - earliest[0]
     score = agreeing / max(n_valid, agreeing) * (1.0 - spread / tolerance)
     return BoundaryPoint(
         index=index,
         t=total / agreeing,
-        features=tuple(earliest),
+        features=tuple(features),
         candidates=tuple(cluster),
         score=min(1.0, max(0.0, score)),
         quorum=quorum,
@@ -137,17 +139,13 @@ class Fuser:
         self._min_agree = min_agree
         self._tolerance = tolerance
         self._validity = validity
-        self._pending: deque[CandidatePoint] = deque()
+        #: Candidates not yet consumed or dropped, in order (read-only for callers).
+        self.pending: deque[CandidatePoint] = deque()
         self._count = 0
-
-    @property
-    def pending(self) -> int:
-        """Candidates not yet consumed or dropped."""
-        return len(self._pending)
 
     def add(self, candidate: CandidatePoint) -> None:
         """Queue a candidate; it must not sort before one already added."""
-        self._pending.append(candidate)
+        self.pending.append(candidate)
 
     def decide(self, known_until: float, valid_until: float, out: list[BoundaryPoint]) -> None:
         """Decide every cluster that is certain.
@@ -156,7 +154,7 @@ class Fuser:
         ``valid_until``: validity of every feature is known for ``t <= valid_until``.
         New boundaries are appended to ``out``.
         """
-        pending = self._pending
+        pending = self.pending
         tolerance = self._tolerance
         while pending:
             c0 = pending[0]
@@ -186,7 +184,7 @@ def fuse_batch(
     t: np.ndarray,
     feature: np.ndarray,
     frame_times: np.ndarray,
-    valid: np.ndarray,
+    runs: Sequence[tuple[np.ndarray, np.ndarray]],
     *,
     min_agree: int,
     tolerance: float,
@@ -194,10 +192,11 @@ def fuse_batch(
     """Fuse a whole demonstration's candidates at once.
 
     ``candidates`` are sorted by ``(t, feature, kind)``; ``t`` and ``feature`` (an index
-    into the rows of ``valid``) are the same as arrays. ``valid`` is (features, frames).
+    into ``runs``) are the same as arrays. ``runs`` holds each feature's valid runs as
+    (first, last) frame-index arrays.
     """
     k = len(candidates)
-    n_features = valid.shape[0]
+    n_features = len(runs)
     if k == 0:
         return []
     end = t + tolerance
@@ -211,30 +210,34 @@ def fuse_batch(
     # n_valid for each candidate: features with a valid frame time in [t - tol, t + tol].
     lo = np.searchsorted(frame_times, t - tolerance, side="left")
     hi = np.searchsorted(frame_times, end, side="right")
+    hi -= 1  # frames lo..hi (inclusive) lie in the window
     n_valid = np.zeros(k, dtype=np.int64)
-    for f in range(n_features):
-        cum = np.concatenate(([0], np.cumsum(valid[f], dtype=np.int64)))
-        n_valid += (cum[hi] - cum[lo]) > 0
+    for starts, ends in runs:
+        if starts.size == 0:
+            continue
+        # The last run starting at or before hi is the only one that can reach lo.
+        r = np.searchsorted(starts, hi, side="right") - 1
+        reach = ends[np.maximum(r, 0)] >= lo
+        n_valid += (r >= 0) & reach & (hi >= lo)
     if n_features == 1:
         quorum = np.ones(k, dtype=np.int64)
     else:
         quorum = np.maximum(1, np.minimum(min_agree, n_valid))
-    ok = distinct >= quorum
-    # next_ok[p]: the first p' >= p whose cluster becomes a boundary (k if none).
-    ok_at = np.flatnonzero(ok)
-    next_ok = np.searchsorted(ok_at, p_index, side="left")
-    boundaries: list[BoundaryPoint] = []
-    p = 0
+    ok_at = np.flatnonzero(distinct >= quorum).tolist()
     stop_list = stop.tolist()
-    while True:
-        j = int(next_ok[p]) if p < k else ok_at.size
-        if j >= ok_at.size:
-            break
-        p = int(ok_at[j])
+    n_valid_list = n_valid.tolist()
+    quorum_list = quorum.tolist()
+    # Walk the greedy order: from p, the next boundary is the first ok candidate >= p;
+    # the candidates skipped on the way are the dropped ones.
+    boundaries: list[BoundaryPoint] = []
+    j = 0
+    while j < len(ok_at):
+        p = ok_at[j]
         q = stop_list[p]
-        nv = int(n_valid[p])
         boundaries.append(
-            make_boundary(len(boundaries) + 1, candidates[p:q], nv, int(quorum[p]), tolerance)
+            make_boundary(
+                len(boundaries) + 1, candidates[p:q], n_valid_list[p], quorum_list[p], tolerance
+            )
         )
-        p = q
+        j = bisect_left(ok_at, q, j + 1)
     return boundaries

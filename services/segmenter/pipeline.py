@@ -39,6 +39,9 @@ KINDS = (APPEAR, DISAPPEAR, PEAK)
 
 _INF = float("inf")
 
+#: What :func:`feature_stream` yields while no cost plateau is open (above any index).
+NO_BOUND = 1 << 62
+
 #: What :func:`feature_stream` appends: (feature, sample index of the candidate's time,
 #: kind, cost).
 RawCandidate = tuple[str, int, str, float]
@@ -61,13 +64,15 @@ class BatchCandidates:
     """One feature's candidates over a whole demonstration, as parallel arrays.
 
     ``index`` is the sample index of each candidate's time, ``kind`` an index into
-    :data:`KINDS`, ``cost`` its cost (0 for edges); ``valid`` is the per-sample validity.
+    :data:`KINDS`, ``cost`` its cost (0 for edges); ``run_start`` and ``run_end`` are the
+    first and last sample index of each valid run.
     """
 
     index: np.ndarray
     kind: np.ndarray
     cost: np.ndarray
-    valid: np.ndarray
+    run_start: np.ndarray
+    run_end: np.ndarray
 
 
 def batch_costs(values: np.ndarray, low: float, high: float, window: int) -> np.ndarray:
@@ -108,14 +113,19 @@ def batch_costs(values: np.ndarray, low: float, high: float, window: int) -> np.
     return cost
 
 
-def batch_thresholded(cost: np.ndarray) -> np.ndarray:
-    """``h_i``: the cost where it is at least the running mean of costs so far, else 0."""
+def batch_thresholded(cost: np.ndarray, counts: np.ndarray | None = None) -> np.ndarray:
+    """``h_i``: the cost where it is at least the running mean of costs so far, else 0.
+
+    ``counts`` may pass ``1.0, 2.0, ...`` (at least as long as ``cost``) to save making it.
+    """
     has = ~np.isnan(cost)
     c = cost[has]
     h = np.zeros(cost.shape[0])
     if c.size:
+        if counts is None or counts.size < c.size:
+            counts = np.arange(1, c.size + 1, dtype=np.float64)
         running = np.cumsum(c)  # sequential, like the streaming running sum
-        running /= np.arange(1, c.size + 1, dtype=np.float64)
+        running /= counts[: c.size]
         h[has] = np.where(c >= running, c, 0.0)
     return h
 
@@ -147,13 +157,21 @@ def batch_edges(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return k, valid[k]
 
 
-def batch_candidates(values: np.ndarray, low: float, high: float, window: int) -> BatchCandidates:
+def batch_candidates(
+    values: np.ndarray, low: float, high: float, window: int, counts: np.ndarray | None = None
+) -> BatchCandidates:
     """Every candidate of one feature over a demonstration (NaN values are invalid)."""
     values = np.asarray(values, dtype=np.float64)
     valid = np.isfinite(values)
-    h = batch_thresholded(batch_costs(values, low, high, window))
+    h = batch_thresholded(batch_costs(values, low, high, window), counts)
     peak_at, peak_cost = batch_peaks(h)
     edge_at, appears = batch_edges(valid)
+    run_start = edge_at[appears]
+    run_end = edge_at[~appears] - 1
+    if valid.size and valid[0]:
+        run_start = np.concatenate(([0], run_start))
+    if valid.size and valid[-1]:
+        run_end = np.concatenate((run_end, [valid.size - 1]))
     index = np.concatenate((peak_at - centre_offset(window), edge_at))
     kind = np.concatenate(
         (
@@ -162,7 +180,7 @@ def batch_candidates(values: np.ndarray, low: float, high: float, window: int) -
         )
     )
     cost = np.concatenate((peak_cost, np.zeros(edge_at.size)))
-    return BatchCandidates(index=index, kind=kind, cost=cost, valid=valid)
+    return BatchCandidates(index=index, kind=kind, cost=cost, run_start=run_start, run_end=run_end)
 
 
 # --- streaming ------------------------------------------------------------------------------
@@ -179,8 +197,11 @@ def feature_stream(
     """A coroutine running one feature's pipeline, one value per frame.
 
     Prime it with ``next()``, then ``send`` each frame's value (``None``: invalid). It
-    appends candidates to ``out`` once they are final and yields a *bound*: no later
-    candidate of this feature has a sample index below it. Valid runs are recorded in
+    appends candidates to ``out`` once they are final and yields a *bound*: while a
+    rising plateau of cost is open, no later peak of this feature has a sample index
+    below it; :data:`NO_BOUND` otherwise (then the only limit is the next sample: a
+    later peak's index is at least ``i + 1 - (window-1)//2`` and an edge's ``i + 1``,
+    for the current sample ``i``). Valid runs are recorded in
     ``runs`` (start indices, end indices; -1 while open). Throw :class:`Finish` at the
     end of the demonstration to close the last run. State lives in the coroutine's
     locals because this is the per-sample hot loop.
@@ -189,7 +210,10 @@ def feature_stream(
     w = window
     c = centre_offset(w)
     starts, ends = runs
+    emit = out.append
     win: deque[float] = deque(maxlen=w)
+    push = win.append
+    inf = _INF
     i = -1  # index of the current sample
     run = 0  # length of the current valid run
     total = 0.0  # running sum of every cost so far
@@ -197,60 +221,67 @@ def feature_stream(
     prev_h = 0.0  # h of the previous sample (0 outside a run's cost sequence)
     a = 0  # start index of the current plateau of h
     rising = False  # the current plateau started above its left neighbour: may be a peak
-    bound = 0
+    bound = NO_BOUND  # a - c while rising, else NO_BOUND; changes only with `rising`
     while True:
         try:
             v = yield bound
         except Finish:
             if rising:
-                out.append((name, (a + i) // 2 - c, PEAK, prev_h))
+                emit((name, (a + i) // 2 - c, PEAK, prev_h))
             return
         i += 1
-        if v is not None and -_INF < v < _INF:
+        if v is not None and -inf < v < inf:
             x = (v - low) / span
             if x < 0.0:
                 x = 0.0
             elif x > 1.0:
                 x = 1.0
-            win.append(x)
+            push(x)
             run += 1
-            if run == 1:
-                starts.append(i)
-                ends.append(-1)
-                if i > 0:
-                    out.append((name, i, APPEAR, 0.0))
             if run >= w:
-                s = 0.0
-                for x in win:
-                    s += x
-                mean = s / w
-                acc = 0.0
-                for x in win:
-                    d = x - mean
-                    acc += d * d
-                cost = acc / w
+                if w == 5:  # the paper's window, unrolled (a third faster); same operations
+                    x0, x1, x2, x3, x4 = win
+                    mean = (x0 + x1 + x2 + x3 + x4) / 5
+                    d0, d1, d2, d3, d4 = x0 - mean, x1 - mean, x2 - mean, x3 - mean, x4 - mean
+                    cost = (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d4 * d4) / 5
+                else:
+                    s = 0.0
+                    for x in win:
+                        s += x
+                    mean = s / w
+                    acc = 0.0
+                    for x in win:
+                        d = x - mean
+                        acc += d * d
+                    cost = acc / w
                 total += cost
                 count += 1
                 h = cost if cost >= total / count else 0.0
                 if h != prev_h:
                     if h < prev_h:
                         if rising:
-                            out.append((name, (a + i - 1) // 2 - c, PEAK, prev_h))
-                        rising = False
+                            emit((name, (a + i - 1) // 2 - c, PEAK, prev_h))
+                            rising = False
+                            bound = NO_BOUND
                     else:
                         rising = True
+                        bound = i - c
                     a = i
                     prev_h = h
-                bound = a - c if rising else i + 1 - c
                 continue
+            if run == 1:
+                starts.append(i)
+                ends.append(-1)
+                if i > 0:
+                    emit((name, i, APPEAR, 0.0))
         elif run:
             # The run ended at i-1: its last plateau is closed by the zero after it.
             if rising:
-                out.append((name, (a + i - 1) // 2 - c, PEAK, prev_h))
+                emit((name, (a + i - 1) // 2 - c, PEAK, prev_h))
                 rising = False
+                bound = NO_BOUND
             prev_h = 0.0
             ends[-1] = i - 1
-            out.append((name, i, DISAPPEAR, 0.0))
+            emit((name, i, DISAPPEAR, 0.0))
             run = 0
             win.clear()
-        bound = i + 1 - c
