@@ -87,8 +87,12 @@ def test_before_the_map_there_are_no_frames_and_commands_wait(tmp_path: Path) ->
     ):
         assert not outcome.reply.accepted
         assert "waiting for the robot's map" in outcome.reply.reason
-    (specs,) = e.set_map(WORLD)
+    e.on_state(state(0.1))
+    specs, frame = e.set_map(WORLD)
     assert isinstance(specs, FeatureSpecs)
+    # The scan that came before the map makes the first frame (a max-speed robot may be
+    # holding back until it sees one).
+    assert isinstance(frame, FeatureFrame) and frame.t == pytest.approx(0.1)
     assert [s.name for s in specs.selected] == [s.name for s in specs.available]  # default: all
     assert "object.red.1" in [s.name for s in specs.available]
     assert e.set_map(WORLD) == []  # the registry is fixed for the run

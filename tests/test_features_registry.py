@@ -29,7 +29,7 @@ from services.features.registry import (
 )
 
 NOISE = 0.01  # laser noise, metres (issue [B]: seeded Gaussian)
-LASER_FORWARD = 0.15  # the laser's distance ahead of the robot's centre
+LASER_FORWARD = 0.0  # the laser's distance ahead of the axle centre (the pose)
 HALF_LENGTH = LASER_FORWARD + laser.LASER_TO_FRONT
 Segment = tuple[float, float, float, float]
 
@@ -136,6 +136,7 @@ def test_corridor_reads_both_walls_and_front_wall_reads_from_the_bumper() -> Non
 def test_wall_beyond_reach_reads_null_and_touching_reads_zero() -> None:
     far = values(scan=cast([(-5, -3.0, 20, -3.0)], Pose2D(0, 0, 0)))
     assert far["wall.right"] is None  # 2.81 m of clearance: beyond the 2.5 m reach
+    assert far["wall.front"] is None  # the wall's far part is beyond reach ahead
     near = values(scan=cast([(-5, -0.1, 20, -0.1)], Pose2D(0, 0, 0)))
     assert near["wall.right"] == 0.0  # inside the body outline: contact, not negative
 
@@ -233,3 +234,15 @@ def test_registry_lists_static_and_per_box_features_in_order() -> None:
     assert "red-1" in spec.description
     with pytest.raises(ValueError, match="twice"):
         Registry([*STATIC_FEATURES, STATIC_FEATURES[0]])
+
+
+def test_body_constants_match_the_robot_model() -> None:
+    import xml.etree.ElementTree as ET
+
+    robot = pytest.importorskip("sim.robot")
+    site = ET.fromstring(robot.robot_xml()).find(".//site[@name='laser']")
+    assert site is not None
+    x, y, _ = (float(v) for v in site.attrib["pos"].split())
+    model = (robot.HALF_LENGTH - x, y, robot.HALF_WIDTH)
+    ours = (laser.LASER_TO_FRONT, laser.LASER_LATERAL_OFFSET, laser.ROBOT_HALF_WIDTH)
+    assert model == pytest.approx(ours)

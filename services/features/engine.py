@@ -77,6 +77,7 @@ class FeatureEngine:
         self._seq = 0
         self._ids = DemoIds(self.log_dir, robot)
         self._recording: Recording | None = None
+        self._early_scan: Scan | None = None
 
     @property
     def period(self) -> float:
@@ -107,7 +108,13 @@ class FeatureEngine:
             len(registry.names),
             ", ".join(self.selected),
         )
-        return [self.specs()]
+        outputs: list[Output] = [self.specs()]
+        if self._early_scan is not None:
+            # A --max-speed robot may be holding back for our first frame: make it from
+            # the scan that came before the map rather than wait for one that won't come.
+            outputs += self.on_scan(self._early_scan)
+            self._early_scan = None
+        return outputs
 
     def on_state(self, state: RobotState) -> None:
         """Keep the newest robot state."""
@@ -120,6 +127,7 @@ class FeatureEngine:
     def on_scan(self, scan: Scan) -> list[Output]:
         """A scan arrived: build this tick's frame if one is due."""
         if self.registry is None or self._world is None:
+            self._early_scan = scan
             return []
         outputs: list[Output] = []
         t = scan.t

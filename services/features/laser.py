@@ -1,6 +1,6 @@
 """Wall clearances from one laser scan: the geometry behind ``wall.left/right/front``.
 
-The laser sits on the robot's centreline near the front and sweeps -90..+90 degrees in
+The laser sits on the robot's centreline above the axle and sweeps -90..+90 degrees in
 the robot frame (0 ahead, +90 to the left). A feature looks at the beams within
 :data:`SECTOR_HALF_WIDTH` (20 degrees) of its direction and reports the clearance
 between the robot's body and the nearest thing those beams hit:
@@ -27,16 +27,16 @@ from protocol.messages import Scan
 #: Half the angular width of each wall sector, radians (the sectors are +-20 degrees).
 SECTOR_HALF_WIDTH = math.radians(20.0)
 
-# Pioneer 2-DX-like body (issue [B]: about 0.44 x 0.38 m). These describe where the laser
-# sits relative to the body; they are constants here because the clearance must not
-# depend on which world is loaded, and they match the robot model in ``sim/``.
-#: Half the robot's width, metres (0.38 m wide base).
+# Pioneer 2-DX-like body (issue [B]; ``sim/models/pioneer.xml`` and ``sim.robot``). They
+# are constants here so the feature service does not load MuJoCo; a test holds them
+# equal to the robot model.
+#: Half the robot's width, metres (0.38 m across the wheels).
 ROBOT_HALF_WIDTH = 0.19
 #: Laser's sideways offset from the centreline, metres (mounted on the centreline).
 LASER_LATERAL_OFFSET = 0.0
-#: Distance from the laser to the front bumper, metres (laser 0.15 m ahead of the
-#: centre, bumper at 0.22 m: half of the 0.44 m length).
-LASER_TO_FRONT = 0.07
+#: Distance from the laser to the front bumper, metres: the laser sits above the axle
+#: centre and the chassis reaches 0.22 m ahead of it (0.44 m long).
+LASER_TO_FRONT = 0.22
 
 Side = Literal["left", "right", "front"]
 
