@@ -1,0 +1,1 @@
+"""The Textual teaching console: drive the robot, choose features, watch boundaries arrive."""

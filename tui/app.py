@@ -1,0 +1,367 @@
+"""The teaching console app: layout, the bus's lifecycle, and what each event changes.
+
+Built by :func:`create_app` from a :class:`ConsoleConfig` and an open Zenoh session;
+the CLI and the tests build it the same way. What each teacher action sends is decided
+in :mod:`tui.teaching`; this module wires the screen to the bus.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import ClassVar
+
+import zenoh
+from textual import work
+from textual.app import App, ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.widgets import Footer
+from textual.worker import get_current_worker
+
+from protocol.errors import ApprenticeError
+from protocol.messages import (
+    DemoCommand,
+    DemoEnded,
+    DemoStarted,
+    DemoSummary,
+    GripperAction,
+    RobotState,
+    WorldMap,
+)
+from tui.bus import ConsoleBus
+from tui.config import ConsoleConfig
+from tui.messages import (
+    BoundaryReceived,
+    BusProblem,
+    CommandAnswered,
+    DemoEventReceived,
+    MapReceived,
+    PickRefused,
+    ServiceChanged,
+    SpecsReceived,
+    WaypointPicked,
+)
+from tui.teaching import Outcome, Refuse, Teaching
+from tui.widgets.boundaries import BoundaryLog
+from tui.widgets.demo import DemoPanel
+from tui.widgets.goto import GotoScreen
+from tui.widgets.gripper import GripperPanel
+from tui.widgets.map import MapView
+from tui.widgets.meters import FeatureMeters
+from tui.widgets.status import MessageLine, StatusBar
+
+#: Seconds after start before a missing robot is reported (liveliness history is quick).
+ROBOT_GRACE = 1.5
+
+CSS = """
+#body { height: 1fr; }
+#left { width: 1fr; }
+#right { width: 34; }
+.panel { border-top: solid $primary-darken-1; border-title-color: $text-accent; }
+.panel:focus-within { border-top: solid $accent; }
+MapView { border: round $primary-darken-1; border-title-color: $text-accent; }
+MapView:focus { border: round $accent; }
+#meters { height: auto; max-height: 8; }
+"""
+
+
+class ApprenticeConsole(App[None]):
+    """The console for one robot: map, gripper, features, meters, boundaries, status."""
+
+    TITLE = "Apprentice console"
+    CSS = CSS
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("g", "goto", "Go to x y"),
+        Binding("c", "clear", "Clear"),
+        Binding("s", "stop", "Stop"),
+        Binding("space", "stop", "Stop", show=False),
+        Binding("r", "replace", "Replace"),
+        Binding("t", "demo", "Teach"),
+        Binding("o", "gripper('open')", "Open", show=False),
+        Binding("k", "gripper('close')", "Close", show=False),
+        Binding("u", "gripper('lift')", "Lift", show=False),
+        Binding("d", "gripper('lower')", "Lower", show=False),
+        Binding("m", "focus('map')", "Map", show=False),
+        Binding("f", "focus('feature-list')", "Features", show=False),
+        Binding("question_mark", "help", "Help"),
+        Binding("q", "quit", "Quit"),
+    ]
+
+    def __init__(self, config: ConsoleConfig, session: zenoh.Session) -> None:
+        super().__init__()
+        self.config = config
+        self.bus = ConsoleBus(
+            session, config.robot, self.post_message, command_timeout=config.command_timeout
+        )
+        self.services: set[str] = set()
+        self.world: WorldMap | None = None
+        self.recording: str | None = None
+        self.replace_mode = False
+        self.teaching = Teaching(config.robot, lambda: self.services)
+        self._robot_alive = threading.Event()
+        self._leaving = threading.Event()
+        self._last_state: RobotState | None = None
+
+    def compose(self) -> ComposeResult:
+        yield StatusBar(id="status")
+        with Horizontal(id="body"):
+            with Vertical(id="left"):
+                yield MapView(id="map")
+                yield FeatureMeters(id="meters", classes="panel")
+            with Vertical(id="right"):
+                yield GripperPanel(id="gripper", classes="panel")
+                yield DemoPanel(id="demo", classes="panel")
+                yield BoundaryLog(id="log", classes="panel")
+        yield MessageLine(id="message")
+        yield Footer()
+
+    def on_mount(self) -> None:
+        """Join the bus, start polling high-rate data, and say what we wait for."""
+        robot = self.config.robot
+        self.query_one(StatusBar).robot = robot
+        map_view = self.query_one(MapView)
+        map_view.border_title = f"Map · {robot}"
+        map_view.waiting = f"Looking for robot '{robot}' on the bus..."
+        self.query_one(FeatureMeters).border_title = "Feature meters"
+        self.query_one(GripperPanel).border_title = "Gripper · keys o k u d"
+        self.query_one(DemoPanel).border_title = "Salient features"
+        self.query_one(BoundaryLog).border_title = "Boundaries"
+        self.bus.start()
+        self.set_interval(1.0 / self.config.refresh_hz, self.poll_bus, name="poll-bus")
+        self.set_timer(ROBOT_GRACE, self._report_missing_robot)
+        map_view.focus()
+        self.say("Click the map to add a waypoint; press ? for every key.")
+
+    def on_unmount(self) -> None:
+        """Leave the bus: undeclare everything the console declared."""
+        self._leaving.set()
+        self.workers.cancel_all()
+        self.bus.close()
+
+    # --- high-rate data: latest value only, at refresh_hz ------------------------------------
+
+    def poll_bus(self) -> None:
+        """Redraw from the newest state and frame; extend the driven path."""
+        snap = self.bus.take()
+        map_view = self.query_one(MapView)
+        if snap.poses:
+            map_view.add_poses(snap.poses)
+        state = snap.state
+        if state is not None and state is not self._last_state:
+            previous, self._last_state = self._last_state, state
+            map_view.state = state
+            self.query_one(StatusBar).state = state
+            self.query_one(GripperPanel).gripper = state.gripper
+            if previous is not None and previous.gripper.holding != state.gripper.holding:
+                self.fetch_map()  # a box was picked or placed: the map has it somewhere else
+        meters = self.query_one(FeatureMeters)
+        if snap.frame is not None and snap.frame is not meters.frame:
+            meters.frame = snap.frame
+
+    # --- presence and the map -----------------------------------------------------------
+
+    def on_service_changed(self, event: ServiceChanged) -> None:
+        """A liveliness token came or went: update the status, fetch the map if needed."""
+        was = event.service in self.services
+        if event.alive:
+            self.services.add(event.service)
+        else:
+            self.services.discard(event.service)
+        self.query_one(StatusBar).services = frozenset(self.services)
+        if event.service != "robot":
+            if was and not event.alive and event.service in {"features", "segmenter"}:
+                self.say(f"the {event.service} service went away", "warning")
+            return
+        if event.alive:
+            self._robot_alive.set()
+            if not was:
+                self.say(f"robot '{self.config.robot}' is up; loading its map...")
+                self.fetch_map()
+        else:
+            self._robot_alive.clear()
+            self.say(f"robot '{self.config.robot}' went away: waiting for it to return", "warning")
+
+    def _report_missing_robot(self) -> None:
+        if "robot" not in self.services:
+            robot = self.config.robot
+            text = (
+                f"The robot service '{robot}' is not running: waiting for it.\n"
+                f"Start it with: apprentice robot --robot {robot}"
+            )
+            self.query_one(MapView).waiting = text
+            self.say(f"robot '{robot}' is not running: waiting for it", "warning")
+
+    @work(thread=True, exclusive=True, group="map", exit_on_error=False)
+    def fetch_map(self) -> None:
+        """Ask the robot for its map until it answers or goes away (in a thread)."""
+        worker = get_current_worker()
+        while not worker.is_cancelled and self._robot_alive.is_set():
+            try:
+                world = self.bus.fetch_map(timeout=min(self.config.command_timeout, 2.0))
+            except (ApprenticeError, zenoh.ZError) as exc:
+                self.post_message(BusProblem(f"map: {exc}"))
+                world = None
+            if world is not None:
+                self.post_message(MapReceived(world))
+                return
+            if self._leaving.wait(self.config.map_retry):
+                return
+
+    def on_map_received(self, event: MapReceived) -> None:
+        """Show the world the robot lives in."""
+        first = self.world is None or self.world.world != event.world.world
+        self.world = event.world
+        map_view = self.query_one(MapView)
+        map_view.world = event.world
+        map_view.border_title = f"Map · {event.world.robot} · {event.world.world}"
+        if first:
+            self.say(f"map of '{event.world.world}' loaded: click it to send the robot there")
+
+    # --- features, demonstrations, boundaries ------------------------------------------------
+
+    def on_specs_received(self, event: SpecsReceived) -> None:
+        """The feature registry (and current selection) arrived or changed."""
+        self.query_one(DemoPanel).show_specs(event.specs)
+        self.query_one(FeatureMeters).specs = tuple(event.specs.selected)
+        if event.specs.demo is not None and self.recording is None:
+            self.set_recording(event.specs.demo)
+
+    def on_demo_event_received(self, event: DemoEventReceived) -> None:
+        """A demonstration started, ended or was summarised."""
+        demo = event.event
+        log = self.query_one(BoundaryLog)
+        if not log.add_event(demo):
+            return
+        if isinstance(demo, DemoStarted):
+            self.set_recording(demo.demo)
+            self.query_one(MapView).restart_path(demo.t)
+            self.query_one(FeatureMeters).specs = tuple(demo.features)
+            self.say(f"recording demonstration {demo.demo}: drive the robot to teach")
+        elif isinstance(demo, DemoEnded):
+            if self.recording == demo.demo:
+                self.set_recording(None)
+            self.say(f"demonstration {demo.demo} ended after {demo.frames} frames")
+        elif isinstance(demo, DemoSummary):
+            self.say(
+                f"{demo.demo}: {len(demo.boundaries)} boundaries, {len(demo.segments)} segments"
+            )
+
+    def on_boundary_received(self, event: BoundaryReceived) -> None:
+        """Log a new boundary and mark it on the map where the robot was."""
+        boundary = event.boundary
+        if not self.query_one(BoundaryLog).add_boundary(boundary):
+            return
+        self.query_one(MapView).mark_boundary(boundary.index, boundary.t)
+        features = ", ".join(boundary.features)
+        self.say(f"boundary #{boundary.index} at {boundary.t:.1f} s ({features})")
+
+    def on_bus_problem(self, event: BusProblem) -> None:
+        """Something on the bus went wrong; the console keeps working."""
+        self.say(event.text, "warning")
+
+    def set_recording(self, demo: str | None) -> None:
+        """Show whether a demonstration is being recorded (and which)."""
+        self.recording = demo
+        self.query_one(DemoPanel).recording = demo
+        self.query_one(StatusBar).recording = demo
+
+    def say(self, text: str, severity: str = "information") -> None:
+        """Put ``text`` on the message line (refusals also pop up as notifications)."""
+        self.query_one(MessageLine).show(text, severity)
+
+    # --- teacher actions ---------------------------------------------------------------
+
+    def perform(self, outcome: Outcome) -> None:
+        """Send a command through the bus's FIFO thread, or show why it was refused."""
+        if isinstance(outcome, Refuse):
+            self.refused(outcome.reason)
+            return
+        self.bus.send(outcome.name, outcome.command, outcome.label)
+        self.say(f"{outcome.label}: sent...")
+
+    def refused(self, reason: str, title: str = "Not sent") -> None:
+        """Show a refusal where the teacher is looking: message line and a notification."""
+        self.say(reason, "error")
+        self.notify(reason, title=title, severity="error", timeout=6)
+
+    def on_waypoint_picked(self, event: WaypointPicked) -> None:
+        """A click or Enter on the map: send the robot there."""
+        self.perform(self.teaching.waypoint(event.point, replace=self.replace_mode))
+
+    def on_pick_refused(self, event: PickRefused) -> None:
+        """A click where no waypoint can go."""
+        self.refused(event.reason, title="No waypoint")
+
+    def on_gripper_panel_pressed(self, event: GripperPanel.Pressed) -> None:
+        """A gripper button."""
+        self.perform(self.teaching.gripper(event.action))
+
+    def on_demo_panel_toggle_demo(self, event: DemoPanel.ToggleDemo) -> None:
+        """The Start/Stop button."""
+        self.action_demo()
+
+    def on_demo_panel_features_chosen(self, event: DemoPanel.FeaturesChosen) -> None:
+        """The teacher ticked features: have the service compute them, for the meters."""
+        self.perform(self.teaching.features(event.names))
+
+    def on_command_answered(self, event: CommandAnswered) -> None:
+        """A reply came back: say so, and loudly when the command was refused."""
+        reply = event.reply
+        if not reply.accepted:
+            self.refused(f"{event.label} refused: {reply.reason}", title="Refused")
+            if isinstance(event.command, DemoCommand):
+                self.query_one(BoundaryLog).add_note(f"{event.label} refused: {reply.reason}")
+            return
+        self.say(f"{event.label}: accepted")
+        if isinstance(event.command, DemoCommand):
+            if event.command.action == "start" and reply.demo:
+                self.set_recording(reply.demo)
+            elif event.command.action == "stop":
+                self.set_recording(None)
+
+    def action_goto(self) -> None:
+        """Type a waypoint's coordinates."""
+
+        def chosen(point: object) -> None:
+            if point is not None:
+                self.post_message(WaypointPicked(point))  # type: ignore[arg-type]
+
+        bounds = self.world.bounds if self.world is not None else None
+        self.push_screen(GotoScreen(bounds), chosen)
+
+    def action_clear(self) -> None:
+        """Drop the pending waypoints."""
+        self.perform(self.teaching.clear())
+
+    def action_stop(self) -> None:
+        """Stop the robot now."""
+        self.perform(self.teaching.stop())
+
+    def action_replace(self) -> None:
+        """Toggle whether a new waypoint replaces the queue instead of joining it."""
+        self.replace_mode = not self.replace_mode
+        self.query_one(StatusBar).replace_mode = self.replace_mode
+        mode = "replace the queue" if self.replace_mode else "join the queue"
+        self.say(f"new waypoints now {mode} (r toggles)")
+
+    def action_gripper(self, action: GripperAction) -> None:
+        """Open, close, lift or lower."""
+        self.perform(self.teaching.gripper(action))
+
+    def action_demo(self) -> None:
+        """Start a demonstration with the ticked features, or stop the one running."""
+        chosen = self.query_one(DemoPanel).chosen
+        self.perform(self.teaching.demo(self.recording, chosen))
+
+    def action_help(self) -> None:
+        """Show or hide the key help panel."""
+        if self.screen.query("HelpPanel"):
+            self.action_hide_help_panel()
+        else:
+            self.action_show_help_panel()
+
+
+def create_app(config: ConsoleConfig, session: zenoh.Session) -> ApprenticeConsole:
+    """The console app for ``config`` on an open ``session`` (the caller closes it)."""
+    return ApprenticeConsole(config, session)

@@ -1,0 +1,234 @@
+"""The console's side of the Zenoh bus: every declaration, decoding, and command sending.
+
+Zenoh callbacks run on a shared dispatch thread, so each one here only decodes and hands
+the result on: low-rate events (liveliness, feature specs, boundaries, demonstration
+events) are posted as Textual messages (thread-safe); high-rate data (state at 20 Hz,
+feature frames) is kept as the latest value under a lock and polled by the app, so a
+fast robot never queues up stale screens. Commands go through one FIFO thread, so they
+reach the robot in the order the teacher gave them and never block the UI.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+import zenoh.ext
+
+from protocol import keys
+from protocol.errors import ApprenticeError, KeyError_, ProtocolError
+from protocol.messages import (
+    Boundary,
+    CommandReply,
+    DemoEvent,
+    FeatureFrame,
+    FeatureSpecs,
+    RobotState,
+    WorldMap,
+    decode,
+)
+from protocol.session import request
+from tui.messages import (
+    BoundaryReceived,
+    BusProblem,
+    CommandAnswered,
+    DemoEventReceived,
+    ServiceChanged,
+    SpecsReceived,
+)
+
+log = logging.getLogger("apprentice.console")
+
+#: How often the same kind of bus problem may be reported to the teacher, seconds.
+PROBLEM_INTERVAL = 5.0
+
+
+@dataclass
+class Snapshot:
+    """What arrived since the last :meth:`ConsoleBus.take`: the latest state and frame,
+    and every pose (t, x, y) in between, so the driven path has no gaps."""
+
+    state: RobotState | None = None
+    frame: FeatureFrame | None = None
+    poses: list[tuple[float, float, float]] = field(default_factory=list)
+
+
+class ConsoleBus:
+    """Subscriptions, liveliness and commands of one console for one robot.
+
+    ``post`` receives the Textual messages (usually ``app.post_message``); it is called
+    from Zenoh's threads and the command thread, so it must be thread-safe.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        robot: str,
+        post: Callable[[Any], object],
+        *,
+        command_timeout: float = 5.0,
+    ) -> None:
+        self.session = session
+        self.robot = keys.validate_robot(robot)
+        self.post = post
+        self.command_timeout = command_timeout
+        self._lock = threading.Lock()
+        self._latest = Snapshot()
+        self._declared: list[Any] = []
+        self._problems: dict[str, float] = {}
+        self._commands: queue.Queue[tuple[str, Any, str] | None] = queue.Queue()
+        self._sender: threading.Thread | None = None
+
+    # --- lifecycle ------------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Declare the liveliness token, subscribers, and start the command thread."""
+        s, robot = self.session, self.robot
+        self._declared.append(s.liveliness().declare_token(keys.alive_key(robot, "console")))
+        self._declared.append(
+            s.liveliness().declare_subscriber(
+                keys.alive_key(robot, "*"), self._on_alive, history=True
+            )
+        )
+        self._declared.append(s.declare_subscriber(keys.state_key(robot), self._on_state))
+        self._declared.append(s.declare_subscriber(keys.features_key(robot), self._on_frame))
+        for key, callback in (
+            (keys.feature_specs_key(robot), self._on_specs),
+            (keys.boundaries_key(robot), self._on_boundary),
+            (keys.demo_key(robot), self._on_demo),
+        ):
+            sub = zenoh.ext.declare_advanced_subscriber(
+                s,
+                key,
+                callback,
+                history=zenoh.ext.HistoryConfig(detect_late_publishers=True),
+                recovery=zenoh.ext.RecoveryConfig(periodic_queries=None, heartbeat=True),
+                subscriber_detection=True,
+            )
+            self._declared.append(sub)
+            self._declared.append(sub.sample_miss_listener(self._miss_reporter(key)))
+        self._sender = threading.Thread(
+            target=self._send_loop, name="apprentice-console-commands", daemon=True
+        )
+        self._sender.start()
+
+    def close(self) -> None:
+        """Undeclare everything (listeners before their subscribers) and stop the thread."""
+        self._commands.put(None)
+        for entity in reversed(self._declared):
+            try:
+                entity.undeclare()
+            except zenoh.ZError as exc:  # the session may already be closing
+                log.debug("undeclare failed: %s", exc)
+        self._declared.clear()
+        if self._sender is not None:
+            # A request in flight ends within command_timeout; the thread is a daemon,
+            # so quitting the console never waits on a robot that stopped answering.
+            self._sender.join(timeout=0.5)
+            self._sender = None
+
+    # --- high-rate data, polled by the UI ---------------------------------------------------
+
+    def take(self) -> Snapshot:
+        """The latest state and frame, and the poses since the last call (then forgotten)."""
+        with self._lock:
+            snap = self._latest
+            self._latest = Snapshot(state=snap.state, frame=snap.frame)
+        return snap
+
+    # --- commands -------------------------------------------------------------------------
+
+    def send(self, command_name: str, command: Any, label: str) -> None:
+        """Queue ``command`` for ``cmd/<command_name>``; its reply is posted as
+        :class:`CommandAnswered` with ``label`` (how the teacher would name it)."""
+        self._commands.put((keys.cmd_key(self.robot, command_name), command, label))
+
+    def fetch_map(self, timeout: float) -> WorldMap | None:
+        """Ask the robot for its map (blocking: call from a worker thread).
+
+        Returns ``None`` when nobody answered; raises :class:`ApprenticeError` when the
+        robot answered with an error or a payload that is not a map.
+        """
+        replies = self.session.get(keys.map_key(self.robot), timeout=timeout)
+        for reply in replies:
+            if reply.ok is None:
+                text = reply.err.payload.to_string() if reply.err is not None else "?"
+                raise ApprenticeError(f"the robot refused its map: {text}")
+            return decode(reply.ok.payload.to_bytes(), WorldMap)
+        return None
+
+    def _send_loop(self) -> None:
+        while (item := self._commands.get()) is not None:
+            key, command, label = item
+            try:
+                reply = request(self.session, key, command, timeout=self.command_timeout)
+            except zenoh.ZError as exc:
+                reply = CommandReply(accepted=False, reason=f"could not send to {key}: {exc}")
+            self.post(CommandAnswered(label, command, reply))
+
+    # --- Zenoh callbacks: decode, hand over, return -----------------------------------------
+
+    def _decode(self, sample: zenoh.Sample, kind: Any) -> Any:
+        try:
+            return decode(sample.payload.to_bytes(), kind)
+        except ProtocolError as exc:
+            key = str(sample.key_expr)
+            log.warning("dropped a bad payload on %s: %s", key, exc)
+            self._problem(key, f"bad message on {key}: {exc}")
+            return None
+
+    def _problem(self, kind: str, text: str) -> None:
+        # A broken publisher at 20 Hz must not flood the teacher's screen.
+        now = time.monotonic()
+        if now - self._problems.get(kind, -PROBLEM_INTERVAL) >= PROBLEM_INTERVAL:
+            self._problems[kind] = now
+            self.post(BusProblem(text))
+
+    def _on_alive(self, sample: zenoh.Sample) -> None:
+        try:
+            _, service = keys.parse_alive_key(str(sample.key_expr))
+        except KeyError_:
+            return  # a token of a service this console does not know
+        self.post(ServiceChanged(service, sample.kind == zenoh.SampleKind.PUT))
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        state = self._decode(sample, RobotState)
+        if state is None:
+            return
+        with self._lock:
+            self._latest.state = state
+            self._latest.poses.append((state.t, state.pose.x, state.pose.y))
+
+    def _on_frame(self, sample: zenoh.Sample) -> None:
+        frame = self._decode(sample, FeatureFrame)
+        if frame is not None:
+            with self._lock:
+                self._latest.frame = frame
+
+    def _on_specs(self, sample: zenoh.Sample) -> None:
+        specs = self._decode(sample, FeatureSpecs)
+        if specs is not None:
+            self.post(SpecsReceived(specs))
+
+    def _on_boundary(self, sample: zenoh.Sample) -> None:
+        boundary = self._decode(sample, Boundary)
+        if boundary is not None:
+            self.post(BoundaryReceived(boundary))
+
+    def _on_demo(self, sample: zenoh.Sample) -> None:
+        event = self._decode(sample, DemoEvent)
+        if event is not None:
+            self.post(DemoEventReceived(event))
+
+    def _miss_reporter(self, key: str) -> Callable[[Any], None]:
+        def report(miss: Any) -> None:
+            log.warning("missed %d samples on %s", miss.nb, key)
+            self._problem("miss:" + key, f"missed {miss.nb} message(s) on {key}")
+
+        return report

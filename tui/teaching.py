@@ -1,0 +1,108 @@
+"""What each teacher action sends, or why it is refused before anything is sent.
+
+Pure logic, no Textual and no Zenoh: the app asks :class:`Teaching` for a
+:class:`Send` (command name, message, a label for the teacher) or a :class:`Refuse`
+(a reason to show), so the rules are tested without a screen.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Collection
+from dataclasses import dataclass
+from typing import Any
+
+from protocol.messages import (
+    DemoCommand,
+    FeaturesCommand,
+    GripperAction,
+    GripperCommand,
+    Point,
+    StopCommand,
+    WaypointAction,
+    WaypointsCommand,
+)
+
+
+@dataclass(frozen=True)
+class Send:
+    """Send ``command`` to ``cmd/<name>``; ``label`` names it in the teacher's words."""
+
+    name: str
+    command: Any
+    label: str
+
+
+@dataclass(frozen=True)
+class Refuse:
+    """Nothing is sent; ``reason`` says why and what to do."""
+
+    reason: str
+
+
+Outcome = Send | Refuse
+
+
+class Teaching:
+    """Builds commands for one robot; ``alive()`` gives the services currently up."""
+
+    def __init__(self, robot: str, alive: Callable[[], Collection[str]]) -> None:
+        self.robot = robot
+        self.alive = alive
+
+    def _need(self, service: str, hint: str) -> Refuse | None:
+        if service in self.alive():
+            return None
+        return Refuse(f"the {service} service for '{self.robot}' is not running: {hint}")
+
+    def _robot_missing(self) -> Refuse | None:
+        return self._need("robot", f"start it with 'apprentice robot --robot {self.robot}'")
+
+    def waypoint(self, point: Point, *, replace: bool = False) -> Outcome:
+        """Go to ``point``: after the queued waypoints, or instead of them (``replace``)."""
+        if refused := self._robot_missing():
+            return refused
+        action: WaypointAction = "replace" if replace else "append"
+        command = WaypointsCommand(action=action, points=[point])
+        verb = "go to" if replace else "waypoint"
+        return Send("waypoints", command, f"{verb} ({point.x:.1f}, {point.y:.1f})")
+
+    def clear(self) -> Outcome:
+        """Drop the pending waypoints (the robot finishes nothing more)."""
+        if refused := self._robot_missing():
+            return refused
+        return Send("waypoints", WaypointsCommand(action="clear"), "clear waypoints")
+
+    def stop(self) -> Outcome:
+        """Stop now and drop every pending waypoint."""
+        if refused := self._robot_missing():
+            return refused
+        return Send("stop", StopCommand(), "stop")
+
+    def gripper(self, action: GripperAction) -> Outcome:
+        """Open, close, lift or lower the gripper now."""
+        if refused := self._robot_missing():
+            return refused
+        return Send("gripper", GripperCommand(action=action), f"gripper {action}")
+
+    def demo(self, recording: str | None, chosen: list[str]) -> Outcome:
+        """Stop the demonstration being recorded, or start one recording ``chosen``."""
+        if refused := self._need(
+            "features", f"start it with 'apprentice features --robot {self.robot}'"
+        ):
+            return refused
+        if recording is not None:
+            return Send("demo", DemoCommand(action="stop"), f"stop demonstration {recording}")
+        if not chosen:
+            return Refuse("tick at least one salient feature before starting a demonstration")
+        command = DemoCommand(action="start", features=list(chosen))
+        return Send("demo", command, "start demonstration")
+
+    def features(self, chosen: list[str]) -> Outcome:
+        """Make ``chosen`` the features the service computes (shown in the meters)."""
+        if not chosen:
+            return Refuse("no feature ticked: tick at least one to see its meter")
+        if refused := self._need(
+            "features", f"start it with 'apprentice features --robot {self.robot}'"
+        ):
+            return refused
+        return Send("features", FeaturesCommand(select=list(chosen)), "feature selection")

@@ -1,0 +1,87 @@
+"""The boundary log: each boundary as it arrives, demonstration events, and the summary."""
+
+from __future__ import annotations
+
+from rich.text import Text
+from textual.widgets import RichLog
+
+from protocol.messages import Boundary, DemoEnded, DemoStarted, DemoSummary
+
+
+def boundary_text(boundary: Boundary) -> Text:
+    """``#2  14.3 s  wall.left wall.right``."""
+    line = Text(f"#{boundary.index}", style="bold black on yellow1")
+    line.append(f" {boundary.t:6.1f} s  ", style="bold")
+    line.append(" ".join(boundary.features) or "(no feature)", style="cyan")
+    return line
+
+
+def summary_text(summary: DemoSummary) -> Text:
+    """The segments of a finished demonstration, one line each."""
+    n_b, n_s = len(summary.boundaries), len(summary.segments)
+    text = Text(
+        f"Summary of {summary.demo}: {n_b} boundar{'y' if n_b == 1 else 'ies'}, "
+        f"{n_s} segment{'' if n_s == 1 else 's'} over "
+        f"{summary.t_start:.1f}-{summary.t_end:.1f} s",
+        style="bold green",
+    )
+    for segment in summary.segments:
+        text.append(
+            f"\n  seg {segment.index}  {segment.t_start:6.1f}-{segment.t_end:6.1f} s  "
+            + (" ".join(segment.features) or "-")
+        )
+    return text
+
+
+class BoundaryLog(RichLog):
+    """A scrolling log; a boundary heard twice (history and live) is shown once."""
+
+    DEFAULT_CSS = """
+    BoundaryLog { height: 1fr; min-height: 3; background: $surface; }
+    """
+
+    def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
+        super().__init__(
+            id=id, classes=classes, wrap=True, markup=False, auto_scroll=True, min_width=20
+        )
+        self.seen: set[tuple[str, int]] = set()
+        self.summarised: set[str] = set()
+        self.entries: list[str] = []
+
+    def _add(self, text: Text) -> None:
+        self.entries.append(text.plain)
+        self.write(text)
+
+    def add_boundary(self, boundary: Boundary) -> bool:
+        """Log ``boundary`` unless it was logged already; True when it is new."""
+        key = (boundary.demo, boundary.index)
+        if key in self.seen:
+            return False
+        self.seen.add(key)
+        self._add(boundary_text(boundary))
+        return True
+
+    def add_event(self, event: DemoStarted | DemoEnded | DemoSummary) -> bool:
+        """Log a demonstration event once; True when it is new."""
+        key = (event.demo, -1 if isinstance(event, DemoStarted) else -2)
+        if isinstance(event, DemoSummary):
+            if event.demo in self.summarised:
+                return False
+            self.summarised.add(event.demo)
+            self._add(summary_text(event))
+            return True
+        if key in self.seen:
+            return False
+        self.seen.add(key)
+        if isinstance(event, DemoStarted):
+            names = ", ".join(spec.name for spec in event.features)
+            self._add(Text(f"Demo {event.demo} started at {event.t:.1f} s: {names}", style="bold"))
+        else:
+            self._add(
+                Text(f"Demo {event.demo} ended at {event.t:.1f} s ({event.frames} frames)", "bold")
+            )
+        return True
+
+    def add_note(self, text: str, style: str = "dim") -> None:
+        """Log a line of the console's own (e.g. a refused demo command)."""
+        self._add(Text(text, style=style))

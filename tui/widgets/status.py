@@ -1,0 +1,76 @@
+"""The status line (services alive, sim time, driving, recording) and the message line."""
+
+from __future__ import annotations
+
+from rich.text import Text
+from textual.reactive import reactive
+from textual.widget import Widget
+
+from protocol.messages import RobotState
+
+#: Services the teacher needs; others (the mirror) show only while they are up.
+REQUIRED = ("robot", "features", "segmenter")
+
+
+def nav_text(state: RobotState | None) -> str:
+    """``driving, 2 waypoints`` / ``idle`` / ``blocked``."""
+    if state is None:
+        return "no state"
+    n = len(state.waypoints)
+    queued = f", {n} waypoint{'s' if n != 1 else ''}" if n else ""
+    return f"{state.nav}{queued}"
+
+
+class StatusBar(Widget):
+    """One line at the top: who is alive, what time it is in the simulation, what runs."""
+
+    DEFAULT_CSS = """
+    StatusBar { height: 1; background: $panel; }
+    """
+
+    robot: reactive[str] = reactive("r1")
+    services: reactive[frozenset[str]] = reactive(frozenset())
+    state: reactive[RobotState | None] = reactive(None)
+    recording: reactive[str | None] = reactive(None)
+    replace_mode: reactive[bool] = reactive(False)
+
+    def render(self) -> Text:
+        """The status line."""
+        text = Text(f" {self.robot} ", style="bold reverse")
+        for name in (*REQUIRED, *sorted(self.services - set(REQUIRED) - {"console"})):
+            up = name in self.services
+            text.append(f" {name}", style="" if up else "dim")
+            text.append("●" if up else "○", style="green3" if up else "red1")
+        state = self.state
+        text.append(" │ ", style="dim")
+        text.append(f"t {state.t:.1f} s" if state is not None else "t --")
+        text.append(" │ ", style="dim")
+        text.append(nav_text(state))
+        if self.replace_mode:
+            text.append(" │ ", style="dim")
+            text.append("REPLACE", style="bold magenta")
+        if self.recording:
+            text.append(" │ ", style="dim")
+            text.append(f"● REC {self.recording}", style="bold red1")
+        return text
+
+
+class MessageLine(Widget):
+    """The last thing the teacher should read: a refusal in red, an answer in plain."""
+
+    DEFAULT_CSS = """
+    MessageLine { height: 1; background: $boost; }
+    """
+
+    message: reactive[str] = reactive("")
+    severity: reactive[str] = reactive("information")
+
+    def show(self, message: str, severity: str = "information") -> None:
+        """Replace the message line (``severity`` is information, warning or error)."""
+        self.message, self.severity = message, severity
+
+    def render(self) -> Text:
+        """The message with a marker for its severity."""
+        style = {"error": "bold red1", "warning": "yellow1"}.get(self.severity, "")
+        mark = {"error": "✗ ", "warning": "! "}.get(self.severity, "")
+        return Text(f" {mark}{self.message}", style=style, no_wrap=True, overflow="ellipsis")
