@@ -124,7 +124,8 @@ def scenario_markdown(outcome: Outcome) -> str:
         "",
         "## Files",
         "",
-        "`features.log.jsonl` (feature log), `boundaries.json`, `ground_truth.json`, "
+        f"`{Path(run.log_path or 'features.jsonl').name}` (feature log, re-segment it with "
+        "`apprentice segment FILE`), `boundaries.json`, `ground_truth.json`, "
         "`recording.rrd` (Rerun), `path.png`, `features.png`, `logs/` (service logs).",
     ]
     if outcome.warnings:

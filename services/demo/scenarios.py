@@ -72,7 +72,20 @@ class Enters:
         )
 
 
-Trigger = Done | Enters
+@dataclass(frozen=True)
+class Near:
+    """Fires when the robot's centre comes within ``radius`` metres of ``(x, y)``."""
+
+    x: float
+    y: float
+    radius: float
+
+    def contains(self, x: float, y: float) -> bool:
+        """Whether the point ``(x, y)`` lies within the radius."""
+        return (x - self.x) ** 2 + (y - self.y) ** 2 <= self.radius**2
+
+
+Trigger = Done | Enters | Near
 
 
 @dataclass(frozen=True)
@@ -209,7 +222,68 @@ ZIGZAG = Scenario(
     "open room, the north wall sensed (stop and turn)",
 )
 
-SCENARIOS: dict[str, Scenario] = {s.name: s for s in (CLOCKWISE, ZIGZAG)}
+# --- pick-and-place (defaults of sim.worlds.pick_and_place) --------------------------------
+# Boxes: red-1 (2, 1.8), red-2 (8.2, 6.2), blue-1 (8.2, 1.8), blue-2 (2, 6.2); start
+# (5, 3.2) facing west, red-1 in view. The camera sees 60 degrees and 4 m; a held box is
+# never reported. The robot grasps a box 0.34 m ahead of its axle, so each pick stops
+# 0.34 m short of the box on the line it approaches along, and each drop stops 0.34 m
+# short of the world's drop-* place (beside the partner box, on the centre's side).
+CAMERA_RANGE = 4.0
+PICK_AND_PLACE = Scenario(
+    name="pick-and-place",
+    world="pick-and-place",
+    features=("object.red.1", "object.red.2", "object.blue.1", "object.blue.2"),
+    script=(
+        Goto(((3.3, 1.8), (2.34, 1.8)), name="to-red-1"),
+        Grip("close", name="grab-red-1"),
+        Grip("lift"),
+        Goto(((4.2, 3.4), (5.8, 4.55), (7.55, 5.75)), name="carry-red-1"),
+        Grip("lower"),
+        Grip("open", name="drop-red-1"),
+        Goto(((7.0, 5.37),), name="back-off-red"),
+        Goto(((5.5, 3.5),), name="to-centre"),
+        Goto(((7.91, 1.98),), name="to-blue-1"),
+        Grip("close", name="grab-blue-1"),
+        Grip("lift"),
+        Goto(((7.4, 2.3), (4.2, 4.59), (2.64, 5.73)), name="carry-blue-1"),
+        Grip("lower"),
+        Grip("open", name="drop-blue-1"),
+        Goto(((3.2, 5.32),), name="back-off-blue"),
+    ),
+    parts=(
+        Part("approach-and-take", None, "red-1 in view from the start: drive to it and grasp"),
+        Part(
+            "carry",
+            Done("grab-red-1"),
+            "red-1 held (the camera no longer reports it); "
+            "nothing in view while turning and heading for red-2",
+        ),
+        Part(
+            "approach-and-drop",
+            Near(8.2, 6.2, CAMERA_RANGE),
+            "red-2 within sight: approach it and put red-1 down beside it (both reds in view)",
+        ),
+        Part("search", Done("back-off-red"), "back off and turn away: nothing in view"),
+        Part(
+            "approach-and-take",
+            Done("to-centre"),
+            "turn towards blue-1 from the middle: approach and grasp it",
+        ),
+        Part("carry", Done("grab-blue-1"), "blue-1 held; nothing in view"),
+        Part(
+            "approach-and-drop",
+            Near(2.0, 6.2, CAMERA_RANGE),
+            "blue-2 within sight: approach it and put blue-1 down beside it (both blues in view)",
+        ),
+    ),
+    description="Put like-coloured boxes together: take red-1 to red-2, then blue-1 to blue-2 "
+    "(the paper's Figure 1d), with the distance to each box as the salient features.",
+    expected="six boundaries between seven segments (approach and take red, none seen, approach "
+    "red and drop, none, approach and take blue, none, approach blue and drop); moments with two "
+    "boxes in view yield no boundary",
+)
+
+SCENARIOS: dict[str, Scenario] = {s.name: s for s in (CLOCKWISE, ZIGZAG, PICK_AND_PLACE)}
 
 
 def get(name: str) -> Scenario:

@@ -39,7 +39,7 @@ from protocol.messages import (
     decode,
 )
 from protocol.session import JSON, request
-from services.demo.scenarios import Done, Enters, Goto, Scenario, Where
+from services.demo.scenarios import Done, Enters, Goto, Near, Scenario, Where
 
 log = logging.getLogger("apprentice.demo")
 
@@ -268,6 +268,9 @@ class _Truth:
             elif isinstance(trigger, Enters):
                 fired = trigger.contains(state.pose.x, state.pose.y)
                 what = "entered " + _region_text(trigger)
+            elif isinstance(trigger, Near):
+                fired = trigger.contains(state.pose.x, state.pose.y)
+                what = f"within {trigger.radius:g} m of ({trigger.x:g}, {trigger.y:g})"
             else:  # pragma: no cover - Scenario.check refuses this
                 raise ApprenticeError(f"part {parts[self.next].label!r} has no trigger")
             if not fired:
@@ -308,10 +311,10 @@ def run_teacher(
         first = _first_state(bus, config.discovery_timeout)
         truth = _Truth(scenario, first.tasks_done)
         total = scenario.task_count()
-        demo = _accept(
+        demo = _start_demo(
             session,
             robot,
-            "demo",
+            config.discovery_timeout,
             DemoCommand(action="start", features=list(scenario.features), name=scenario.name),
         )
         if not demo:
@@ -418,6 +421,23 @@ def run_teacher(
         )
     finally:
         bus.close()
+
+
+def _start_demo(
+    session: zenoh.Session, robot: str, timeout: float, command: DemoCommand
+) -> str | None:
+    """Start the demonstration, retrying while the feature service is still starting up."""
+    deadline = time.monotonic() + timeout
+    while True:
+        reply = request(session, keys.cmd_key(robot, "demo"), command)
+        if reply.accepted:
+            return reply.demo
+        # A feature service that has not yet had the robot's map refuses with "waiting ...".
+        if "waiting" not in reply.reason and "no reply" not in reply.reason:
+            raise ApprenticeError(f"the demo command was refused: {reply.reason}")
+        if time.monotonic() > deadline:
+            raise ApprenticeError(f"the demo command was refused for {timeout:g} s: {reply.reason}")
+        time.sleep(0.1)
 
 
 def _first_state(bus: _Bus, timeout: float) -> RobotState:

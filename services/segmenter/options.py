@@ -62,19 +62,23 @@ class StepFloor:
         names = sorted(spec.name for spec in specs)
         row = {name: i for i, name in enumerate(names)}
         times = np.array([f.t for f in frames], dtype=np.float64)
-        valid = np.array(
-            [[f.values.get(name) is not None for f in frames] for name in names], dtype=bool
-        ).reshape(len(names), len(frames))
         boundaries = fuse_batch(
             kept,
             np.array([c.t for c in kept], dtype=np.float64),
             np.array([row[c.feature] for c in kept], dtype=np.int64),
             times,
-            valid,
+            [_runs([f.values.get(name) is not None for f in frames]) for name in names],
             min_agree=self.min_agree,
             tolerance=self.tolerance,
         )
         return Result(candidates=kept, boundaries=boundaries)
+
+
+def _runs(valid: list[bool]) -> tuple[np.ndarray, np.ndarray]:
+    """(first, last) frame indices of each unbroken run of valid frames."""
+    v = np.concatenate(([False], np.array(valid, dtype=bool), [False]))
+    change = np.flatnonzero(v[1:] != v[:-1])
+    return change[0::2].astype(np.int64), (change[1::2] - 1).astype(np.int64)
 
 
 #: Every named option, by the name reports use.
