@@ -51,9 +51,7 @@ def wait_for(predicate: Callable[[], Any], timeout: float = 20.0, what: str = ""
 
 
 @pytest.fixture
-def services(
-    peers: Callable[[], zenoh.Session], tmp_path: Path
-) -> Iterator[zenoh.Session]:
+def services(peers: Callable[[], zenoh.Session], tmp_path: Path) -> Iterator[zenoh.Session]:
     """Robot (max speed, single-room) and feature service in threads; yields a client."""
     robot_session, features_session, client = peers(), peers(), peers()
     stop = threading.Event()
@@ -135,9 +133,9 @@ def test_hallway_walls_are_steady_and_the_left_one_vanishes_in_the_room(
         assert stopped.accepted and stopped.demo == "demo-1"
         idle = request(client, demo_key, DemoCommand(action="stop"))
         assert not idle.accepted and "no demonstration" in idle.reason
-        ended = wait_for(
-            lambda: [e for e in events if isinstance(e, DemoEnded)], what="DemoEnded"
-        )[0]
+        ended = wait_for(lambda: [e for e in events if isinstance(e, DemoEnded)], what="DemoEnded")[
+            0
+        ]
     finally:
         for sub in subs:
             sub.undeclare()
