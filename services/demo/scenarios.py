@@ -283,7 +283,49 @@ PICK_AND_PLACE = Scenario(
     "boxes in view yield no boundary",
 )
 
-SCENARIOS: dict[str, Scenario] = {s.name: s for s in (CLOCKWISE, ZIGZAG, PICK_AND_PLACE)}
+# --- multi-room (defaults of sim.worlds.multi_room) ----------------------------------------
+# Room C (x 0..4, y 8..11) where the robot starts facing south; a corridor (x 1.0..2.6,
+# y 6..8) down into the large room A (x 0..8, y 0..6); a doorway in A's east wall
+# (y 1.5..2.8) into the medium room B (x 8..12.5, y 0..4.5).
+MID_CORRIDOR_X = 1.8
+DOOR_Y = 2.15
+MULTI_ROOM = Scenario(
+    name="multi-room",
+    world="multi-room",
+    features=("wall.left", "wall.right", "wall.front"),
+    script=(
+        Goto(((MID_CORRIDOR_X, 8.6), (MID_CORRIDOR_X, 5.0)), name="through-corridor"),
+        Goto(((MID_CORRIDOR_X, DOOR_Y),), name="down-room-a"),
+        Goto(((6.5, DOOR_Y), (9.0, DOOR_Y), (10.8, DOOR_Y)), name="into-room-b"),
+    ),
+    parts=(
+        Part("open-space", None, "room C: walls on both sides beyond following distance"),
+        Part("corridor-follow", Enters(ymax=8.0), "down the corridor from C to A"),
+        Part(
+            "wall-follow-right",
+            Enters(ymax=6.0),
+            "out into the large room A, west wall on the right",
+        ),
+        Part(
+            "wall-follow-right",
+            Done("down-room-a"),
+            "turn east along A's south wall towards the doorway",
+        ),
+        Part(
+            "corridor-follow",
+            Enters(xmin=8.0),
+            "through the doorway into room B, walls on both sides, B's east wall ahead",
+        ),
+    ),
+    description="Explore three rooms of different sizes: from the small room C down the "
+    "corridor into the large room A, along its walls to the doorway and into room B.",
+    expected="boundaries at significant feature changes: entering and leaving the corridor, "
+    "turning along A's south wall, passing the doorway into B",
+)
+
+SCENARIOS: dict[str, Scenario] = {
+    s.name: s for s in (CLOCKWISE, ZIGZAG, MULTI_ROOM, PICK_AND_PLACE)
+}
 
 
 def get(name: str) -> Scenario:
