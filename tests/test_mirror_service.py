@@ -43,7 +43,7 @@ from protocol.messages import (
 from protocol.session import JSON
 from services.mirror.outputs import OutputConfig
 from services.mirror.readback import latest, read_rrd, series
-from services.mirror.service import MirrorConfig, run
+from services.mirror.service import MirrorConfig, Progress, run
 
 SPECS = [
     FeatureSpec(name="wall.left", unit="m", low=0.0, high=5.0),
@@ -88,6 +88,7 @@ class FakeRobotSide:
             query.reply(keys.map_key(robot), encode(world(robot)), encoding=JSON)
 
         self._closing.append(session.declare_queryable(keys.map_key(robot), answer))
+        self._closing.append(session.liveliness().declare_token(keys.alive_key(robot, "robot")))
         block = zenoh.CongestionControl.BLOCK
         self.plain = {
             name: session.declare_publisher(
@@ -172,15 +173,24 @@ class RunningMirror:
     def __init__(self, session: zenoh.Session, config: MirrorConfig) -> None:
         self.stop = threading.Event()
         self.error: BaseException | None = None
+        self.progress: Progress = {}
+
+        def record(progress: Progress) -> None:
+            self.progress = progress
 
         def target() -> None:
             try:
-                run(session, config, self.stop)
+                run(session, config, self.stop, on_progress=record)
             except BaseException as exc:  # reported by join()
                 self.error = exc
 
         self.thread = threading.Thread(target=target, name="mirror-under-test")
         self.thread.start()
+
+    def drew(self, robot: str, **at_least: int) -> bool:
+        """Whether the mirror has drawn at least these many messages of each kind."""
+        counts = self.progress.get(robot, {})
+        return all(counts.get(kind.replace("_", " "), 0) >= n for kind, n in at_least.items())
 
     def join(self) -> None:
         self.stop.set()
@@ -214,7 +224,6 @@ def mirror_alive(session: zenoh.Session, robot: str) -> bool:
 def test_mirror_records_map_features_candidates_and_boundaries(
     peers: Callable[[], zenoh.Session],
     start_mirror: Callable[[zenoh.Session, MirrorConfig], RunningMirror],
-    mirror_logs: Callable[[str], bool],
     tmp_path: Path,
 ) -> None:
     bus, mirror_peer = peers(), peers()
@@ -226,7 +235,7 @@ def test_mirror_records_map_features_candidates_and_boundaries(
         )
         wait_until(lambda: mirror_alive(bus, "r1"), what="the mirror's liveliness token")
         wait_until(robot.matched, what="the mirror's subscribers")
-        wait_until(lambda: mirror_logs("drew the map of robot r1"), what="the map to be drawn")
+        wait_until(lambda: mirror.drew("r1", maps=1), what="the map to be drawn")
 
         robot.put("feature-specs", FeatureSpecs(robot="r1", rate=10.0, selected=SPECS))
         robot.put("demo", DemoStarted(robot="r1", demo="d1", t=0.0, rate=10.0, features=SPECS))
@@ -296,8 +305,12 @@ def test_mirror_records_map_features_candidates_and_boundaries(
                     ),
                 )
         robot.put("demo", DemoEnded(robot="r1", demo="d1", t=6.0, frames=61))
-        wait_until(lambda: mirror_logs("demo d1 of robot r1 ended"), what="the end of demo d1")
-        wait_until(lambda: mirror_logs("boundary 2 of demo d1 of robot r1"), what="boundary 2")
+        wait_until(
+            lambda: mirror.drew(
+                "r1", states=61, frames=61, candidates=2, boundaries=2, demo_events=2
+            ),
+            what="the mirror to draw everything published",
+        )
         mirror.join()
     finally:
         robot.close()
@@ -346,3 +359,159 @@ def test_mirror_records_map_features_candidates_and_boundaries(
         pytest.approx([3.0 + 3.0 * 0.5403023, 1.0 + 3.0 * 0.8414710], abs=1e-5),
     ]
     assert series(rec["/r1/gripper/open"])[-1] == (pytest.approx(6.0), 0.0)
+
+
+def boundary(robot: str, index: int, t: float, demo: str = "d1") -> Boundary:
+    return Boundary(
+        robot=robot,
+        demo=demo,
+        index=index,
+        t=t,
+        features=["wall.left", "wall.right"],
+        candidates=[],
+        score=0.5,
+        quorum=2,
+    )
+
+
+def test_malformed_payloads_are_dropped_and_the_mirror_keeps_going(
+    peers: Callable[[], zenoh.Session],
+    start_mirror: Callable[[zenoh.Session, MirrorConfig], RunningMirror],
+    mirror_logs: Callable[[str], bool],
+    tmp_path: Path,
+) -> None:
+    bus, mirror_peer = peers(), peers()
+    robot = FakeRobotSide(bus, "r1")
+    rrd = tmp_path / "bad.rrd"
+    try:
+        mirror = start_mirror(
+            mirror_peer, MirrorConfig(robot="r1", outputs=OutputConfig(save=rrd), map_retry=0.1)
+        )
+        wait_until(robot.matched, what="the mirror's subscribers")
+        wait_until(lambda: mirror.drew("r1", maps=1), what="the map")
+        robot.put_raw("state", b"not json")
+        robot.put_raw("features", b'{"type":"frame","robot":"r1","t":"soon","seq":0,"values":{}}')
+        robot.put_raw("scan", b'{"type":"scan","robot":"r1","t":1e999}')
+        robot.put_raw("boundaries", b'{"type":"state"}')
+        robot.put_raw("demo", b"\xff\xfe")
+        robot.put("candidates", boundary("r1", 1, 1.0))  # a boundary on the candidates key
+        # A state naming another robot than its key: dropped, not drawn as r1's.
+        robot.put(
+            "state",
+            RobotState(
+                robot="r2",
+                t=0.5,
+                pose=Pose2D(x=9.0, y=9.0, theta=0.0),
+                v=0.0,
+                omega=0.0,
+                gripper=GripperState(),
+            ),
+        )
+        for i in range(21):
+            robot.state(0.1 * i)
+        robot.put("boundaries", boundary("r1", 1, 1.0))
+        wait_until(lambda: mirror.drew("r1", dropped=7, boundaries=1, states=21), what="drops")
+        mirror.join()
+    finally:
+        robot.close()
+    for kind in ("state", "features", "scan", "boundaries", "demo", "candidates"):
+        assert mirror_logs(f"dropped a payload on apprentice/@v1/r1/{kind}"), kind
+    assert mirror_logs("naming robot 'r2' that came on a key of robot 'r1'")
+    rec = read_rrd(rrd)
+    assert latest(rec["/r1/boundaries"], "Boxes2D:centers") == [pytest.approx([0.5, 1.0])]
+    assert all(row.get("Arrows2D:origins") != [[9.0, 9.0]] for row in rec["/r1/robot"])
+
+
+def test_a_late_mirror_gets_the_current_demonstrations_boundaries_once(
+    peers: Callable[[], zenoh.Session],
+    start_mirror: Callable[[zenoh.Session, MirrorConfig], RunningMirror],
+    tmp_path: Path,
+) -> None:
+    bus, mirror_peer = peers(), peers()
+    robot = FakeRobotSide(bus, "r1")
+    rrd = tmp_path / "late.rrd"
+    try:
+        # The demonstration and three boundaries happen before the mirror exists.
+        robot.put("demo", DemoStarted(robot="r1", demo="d1", t=0.0, rate=10.0, features=SPECS))
+        for index, t in ((1, 2.0), (2, 4.0), (3, 6.0)):
+            robot.put("boundaries", boundary("r1", index, t))
+        mirror = start_mirror(
+            mirror_peer, MirrorConfig(robot="r1", outputs=OutputConfig(save=rrd), map_retry=0.1)
+        )
+        wait_until(lambda: mirror.drew("r1", boundaries=3, demo_events=1), what="the history")
+        wait_until(robot.matched, what="the mirror's subscribers")
+        for i in range(100, 121):
+            robot.state(0.1 * i)
+        robot.put("boundaries", boundary("r1", 4, 11.0))
+        # The same boundary again (a publisher's cache answering twice): drawn once.
+        robot.put("boundaries", boundary("r1", 4, 11.0))
+        wait_until(lambda: mirror.drew("r1", boundaries=4, states=21), what="the live boundary")
+        mirror.join()
+    finally:
+        robot.close()
+    rec = read_rrd(rrd)
+    texts = [r.get("TextLog:text")[0] for r in rec["/r1/events"]]
+    assert [x.split(" at ")[0] for x in texts if x.startswith("boundary")] == [
+        "boundary 1 of demo d1",
+        "boundary 2 of demo d1",
+        "boundary 3 of demo d1",
+        "boundary 4 of demo d1",
+    ]
+    # Only boundary 4 lies within the poses this mirror saw, so only it is on the map.
+    assert latest(rec["/r1/boundaries"], "Boxes2D:labels") == ["4"]
+    assert latest(rec["/r1/boundaries"], "Boxes2D:centers") == [pytest.approx([5.5, 1.0])]
+
+
+def test_one_mirror_serves_every_robot(
+    peers: Callable[[], zenoh.Session],
+    start_mirror: Callable[[zenoh.Session, MirrorConfig], RunningMirror],
+    tmp_path: Path,
+) -> None:
+    bus, mirror_peer = peers(), peers()
+    rrd = tmp_path / "all.rrd"
+    mirror = start_mirror(
+        mirror_peer, MirrorConfig(robot="*", outputs=OutputConfig(save=rrd), map_retry=0.1)
+    )
+    wait_until(lambda: mirror_alive(bus, "r1"), what="the mirror's '*' liveliness token")
+    sides = [FakeRobotSide(bus, "r1"), FakeRobotSide(bus, "r2")]
+    try:
+        wait_until(lambda: mirror.drew("r1", maps=1) and mirror.drew("r2", maps=1), what="two maps")
+        wait_until(lambda: all(side.matched() for side in sides), what="subscribers")
+        for side in sides:
+            for i in range(21):
+                side.state(0.1 * i)
+            side.put("boundaries", boundary(side.robot, 1, 1.0 if side.robot == "r1" else 1.5))
+        wait_until(
+            lambda: all(mirror.drew(s.robot, states=21, boundaries=1) for s in sides),
+            what="both robots drawn",
+        )
+        mirror.join()
+    finally:
+        for side in sides:
+            side.close()
+    rec = read_rrd(rrd)
+    assert latest(rec["/r1/boundaries"], "Boxes2D:centers") == [pytest.approx([0.5, 1.0])]
+    assert latest(rec["/r2/boundaries"], "Boxes2D:centers") == [pytest.approx([0.75, 1.0])]
+    assert len(latest(rec["/r2/map/walls"], "LineStrips2D:strips")) == 2
+
+
+def test_the_mirror_says_it_waits_for_a_map_until_the_robot_answers(
+    peers: Callable[[], zenoh.Session],
+    start_mirror: Callable[[zenoh.Session, MirrorConfig], RunningMirror],
+    mirror_logs: Callable[[str], bool],
+    tmp_path: Path,
+) -> None:
+    bus, mirror_peer = peers(), peers()
+    mirror = start_mirror(
+        mirror_peer,
+        MirrorConfig(robot="r1", outputs=OutputConfig(save=tmp_path / "w.rrd"), map_retry=0.1),
+    )
+    wait_until(lambda: mirror_logs("waiting for the map of robot r1"), what="the waiting line")
+    assert not mirror.drew("r1", maps=1)
+    robot = FakeRobotSide(bus, "r1")
+    try:
+        wait_until(lambda: robot.map_queries > 0 and mirror.drew("r1", maps=1), what="the map")
+        mirror.join()
+    finally:
+        robot.close()
+    assert latest(read_rrd(tmp_path / "w.rrd")["/r1/map/objects"], "Boxes2D:labels") == ["red-1"]

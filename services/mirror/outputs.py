@@ -8,6 +8,7 @@ into an :class:`ApprenticeError` that says what to do instead.
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import socket
@@ -21,6 +22,8 @@ from urllib.parse import quote
 import rerun as rr
 
 from protocol.errors import ApprenticeError
+
+log = logging.getLogger("apprentice.mirror")
 
 APPLICATION_ID = "apprentice"
 VIEWER_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
@@ -78,8 +81,15 @@ class Recording:
     web_url: str | None = None
 
     def close(self) -> None:
-        """Flush every sink and close them: the .rrd file is complete after this."""
-        self.stream.flush(timeout_sec=30.0)
+        """Flush every sink and close them: the .rrd file is complete after this.
+
+        A viewer that cannot be reached makes the flush fail after a few seconds; the
+        file sink is still flushed and finished by ``disconnect``.
+        """
+        try:
+            self.stream.flush(timeout_sec=30.0)
+        except RuntimeError as exc:
+            log.warning("could not deliver everything to a viewer: %s", exc)
         self.stream.disconnect()
 
 

@@ -10,6 +10,7 @@ set, so the map at any time shows the squares of the boundaries up to that time)
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from dataclasses import dataclass
 
 import rerun as rr
@@ -46,6 +47,15 @@ SENSOR_POSE_GAP = 0.1
 PATH_STEP = 0.01
 
 
+@dataclass(frozen=True)
+class _SeriesMark:
+    """A marker waiting for the feature values around its time (``feature`` None: every one)."""
+
+    t: float
+    feature: str | None
+    boundary: bool
+
+
 @dataclass
 class _BoundaryMark:
     boundary: Boundary
@@ -66,6 +76,10 @@ class RobotScene:
         self.world: str | None = None
         self._poses = PoseHistory()
         self._series: dict[str, SeriesHistory] = {}
+        self._last_frame_t: float | None = None
+        self._series_marks: list[_SeriesMark] = []
+        #: Messages drawn, by kind: what a status line or a test can watch.
+        self.counts: Counter[str] = Counter()
         self._last_t: float | None = None
         self._path_end: tuple[float, float] | None = None
         self._plan: tuple[object, ...] | None = None
@@ -124,6 +138,7 @@ class RobotScene:
 
     def on_map(self, world: WorldMap) -> None:
         """Draw the walls, obstacles, boxes and bounds once, as static entities."""
+        self.counts["maps"] += 1
         self.world = world.world
         self.rec.log(self.paths.walls, drawing.walls(world), static=True)
         self.rec.log(self.paths.obstacles, drawing.obstacles(world), static=True)
@@ -140,6 +155,7 @@ class RobotScene:
 
     def on_state(self, state: RobotState) -> None:
         """Move the robot, extend its path, redraw plan and waypoints when they change."""
+        self.counts["states"] += 1
         t, pose = state.t, state.pose
         if self._last_t is not None and t < self._last_t - 1e-9:
             log.warning(
@@ -184,6 +200,7 @@ class RobotScene:
 
     def on_scan(self, scan: Scan) -> None:
         """Draw the laser hits in the world frame (needs a pose within 0.1 s of the scan)."""
+        self.counts["scans"] += 1
         pose = self._pose_near(scan.t)
         if pose is None:
             log.debug(
@@ -195,6 +212,7 @@ class RobotScene:
 
     def on_detections(self, seen: Detections) -> None:
         """Draw the objects in view where the camera model places them."""
+        self.counts["detections"] += 1
         pose = self._pose_near(seen.t)
         if pose is None:
             return
@@ -205,12 +223,14 @@ class RobotScene:
 
     def on_specs(self, specs: FeatureSpecs) -> None:
         """Name each selected feature's series with its unit and note its range."""
+        self.counts["specs"] += 1
         for spec in specs.selected:
             self._known_feature(spec.name)
         self._announce(list(specs.selected))
 
     def on_frame(self, frame: FeatureFrame) -> None:
         """One point on each feature's series; a ``None`` value leaves a gap."""
+        self.counts["frames"] += 1
         self._frames[frame.demo] = self._frames.get(frame.demo, 0) + 1
         self._at(frame.t)
         for name, value in frame.values.items():
@@ -220,23 +240,43 @@ class RobotScene:
             else:
                 self._series[name].add(frame.t, value)
                 self.rec.log(self.paths.feature(name), rr.Scalars(value))
+        self._last_frame_t = frame.t
+        self._draw_series_marks(final=False)
+
+    def _draw_series_marks(self, *, final: bool) -> None:
+        """Draw markers whose time the frames have reached (or all of them, when final).
+
+        Each subscription has its own callback thread, so a candidate or boundary can be
+        drawn before the frames of its time: its marker waits for them.
+        """
+        waiting: list[_SeriesMark] = []
+        for mark in self._series_marks:
+            if not final and (self._last_frame_t is None or self._last_frame_t < mark.t):
+                waiting.append(mark)
+                continue
+            names = list(self._series) if mark.feature is None else [mark.feature]
+            for name in names:
+                value = self._series[name].nearest(mark.t, VALUE_GAP)
+                if value is None:
+                    log.debug("no value of %s near t=%.2f: marker not drawn", name, mark.t)
+                    continue
+                entity = (
+                    self.paths.boundary_marks(name)
+                    if mark.boundary
+                    else self.paths.candidates(name)
+                )
+                self._at(mark.t)
+                self.rec.log(entity, rr.Scalars(value))
+        self._series_marks = waiting
 
     # --- segmenter ---------------------------------------------------------------------------
 
     def on_candidate(self, candidate: Candidate) -> None:
         """A marker on the candidate's feature series at the value it had then."""
+        self.counts["candidates"] += 1
         self._known_feature(candidate.feature)
-        value = self._series[candidate.feature].nearest(candidate.t, VALUE_GAP)
-        if value is None:
-            log.debug(
-                "candidate %s of %s at t=%.2f: no feature value near it, not marked",
-                candidate.kind,
-                candidate.feature,
-                candidate.t,
-            )
-            return
-        self._at(candidate.t)
-        self.rec.log(self.paths.candidates(candidate.feature), rr.Scalars(value))
+        self._series_marks.append(_SeriesMark(candidate.t, candidate.feature, boundary=False))
+        self._draw_series_marks(final=False)
 
     def on_boundary(self, boundary: Boundary) -> None:
         """Log the event, mark every feature series, and draw the square once placed."""
@@ -272,11 +312,9 @@ class RobotScene:
             b.t,
             ", ".join(b.features),
         )
-        for name, series in self._series.items():
-            value = series.nearest(b.t, VALUE_GAP)
-            if value is not None:
-                self._at(b.t)
-                self.rec.log(self.paths.boundary_marks(name), rr.Scalars(value))
+        self.counts["boundaries"] += 1
+        self._series_marks.append(_SeriesMark(b.t, None, boundary=True))
+        self._draw_series_marks(final=False)
         self._place_pending(final=False)
 
     def _place_pending(self, *, final: bool) -> None:
@@ -325,6 +363,7 @@ class RobotScene:
 
     def on_demo_started(self, started: DemoStarted) -> None:
         """Note the demonstration, its features and ranges; clear the previous squares."""
+        self.counts["demo events"] += 1
         if started.demo in self._demos_started:
             return  # the same announcement from history and live
         self._demos_started.add(started.demo)
@@ -342,8 +381,8 @@ class RobotScene:
         log.info("demo %s of robot %s started at t=%.2f s", started.demo, self.robot, started.t)
 
     def on_demo_ended(self, ended: DemoEnded) -> None:
-        """Log the end and place any boundary still waiting for a pose."""
-        self._place_pending(final=True)
+        """Log the end of a demonstration (its last boundaries may still follow)."""
+        self.counts["demo events"] += 1
         count = len(self._boundaries.get(ended.demo, {}))
         self._event(
             ended.t,
@@ -363,6 +402,7 @@ class RobotScene:
 
     def on_demo_summary(self, summary: DemoSummary) -> None:
         """Log the segmentation of a finished demonstration, segment by segment."""
+        self.counts["demo events"] += 1
         for boundary in summary.boundaries:  # a late mirror may have missed some live
             self.on_boundary(boundary)
         segments = "; ".join(
@@ -377,5 +417,6 @@ class RobotScene:
         )
 
     def finish(self) -> None:
-        """Place every boundary still waiting (the mirror is stopping)."""
+        """Place every boundary and marker still waiting (the mirror is stopping)."""
+        self._draw_series_marks(final=True)
         self._place_pending(final=True)

@@ -68,6 +68,11 @@ class MirrorConfig:
     map_timeout: float = 2.0
 
 
+#: What ``run``'s ``on_progress`` hook receives: per robot, messages drawn by kind
+#: (``states``, ``frames``, ``boundaries``, ...) and ``dropped`` payloads.
+Progress = dict[str, dict[str, int]]
+
+
 class _Drops:
     """Counts dropped payloads per key; warns on the first and then every 100th."""
 
@@ -80,6 +85,13 @@ class _Drops:
         if n == 1 or n % 100 == 0:
             log.warning("dropped a payload on %s (%d so far on that key): %s", key, n, reason)
 
+    def by_robot(self) -> Counter[str]:
+        out: Counter[str] = Counter()
+        for key, n in self.counts.items():
+            parts = key.split("/")
+            out[parts[2] if len(parts) > 2 else key] += n
+        return out
+
 
 class _Worker:
     """Decodes inbox items and hands them to the :class:`Mirror`; asks for missing maps."""
@@ -89,6 +101,13 @@ class _Worker:
         self.maps = maps
         self.drops = _Drops()
         self._asked: set[str] = set()
+
+    def progress(self) -> Progress:
+        drops = self.drops.by_robot()
+        out = {robot: dict(scene.counts) for robot, scene in self.mirror.scenes.items()}
+        for robot, n in drops.items():
+            out.setdefault(robot, {})["dropped"] = n
+        return out
 
     def process(self, items: list[Item]) -> None:
         for item in items:
@@ -125,8 +144,18 @@ class _Worker:
                 self.maps.want(robot)
 
 
-def run(session: zenoh.Session, config: MirrorConfig, stop: threading.Event) -> None:
-    """Mirror ``config.robot`` until ``stop`` is set; the recording is complete on return."""
+def run(
+    session: zenoh.Session,
+    config: MirrorConfig,
+    stop: threading.Event,
+    *,
+    on_progress: Callable[[Progress], None] | None = None,
+) -> None:
+    """Mirror ``config.robot`` until ``stop`` is set; the recording is complete on return.
+
+    ``on_progress``, if given, is called from the worker after each batch it drew with
+    the counts so far (an observer for tests and status lines; it must return quickly).
+    """
     robot = keys.validate_robot(config.robot, wildcard=True)
     recording = open_recording(config.outputs, name=f"apprentice mirror {robot}")
     for line in recording.where:
@@ -150,6 +179,8 @@ def run(session: zenoh.Session, config: MirrorConfig, stop: threading.Event) -> 
         while not stop.is_set():
             if inbox.wait(0.1):
                 worker.process(inbox.take())
+                if on_progress is not None:
+                    on_progress(worker.progress())
             if inbox.overflowed != overflowed:
                 log.warning(
                     "the mirror fell behind: %d events dropped", inbox.overflowed - overflowed
