@@ -1,0 +1,371 @@
+"""``apprentice up``: robot, features, segmenter and mirror on this machine, supervised.
+
+``up`` itself joins the bus as the one peer that listens (``--listen``); every service
+is a child process (``python -m services.cli <service>``) that connects to it with
+multicast off, so restarting any service never takes the bus down, and other shells
+(``apprentice console``, ``apprentice watch``) join by connecting to the same endpoint.
+It says "ready" once every service's liveliness token is on the bus, restarts a child
+that dies (``--max-restarts``, with doubling backoff), and on Ctrl-C or SIGTERM stops
+them all: SIGTERM, then SIGKILL after ``--grace`` seconds (see :mod:`services.supervisor`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import queue
+import re
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import zenoh
+
+from protocol import keys
+from protocol.errors import ApprenticeError
+from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
+from services.supervisor import ChildSpec, RestartPolicy, Supervisor
+
+log = logging.getLogger("apprentice.up")
+
+#: The services ``up`` runs, in start order (the robot first: the others ask it for its map).
+SERVICES = ("robot", "features", "segmenter", "mirror")
+
+DEFAULT_LISTEN = "tcp/127.0.0.1:7447"
+_ENDPOINT_RE = re.compile(
+    r"^(?P<proto>tcp|udp|tls|quic)/(?P<host>\[[^\]]+\]|[^:/\[\]]+):(?P<port>\d+)$"
+)
+_VIEWER_LINE = "Rerun web viewer: "
+_WILDCARD_HOSTS = {"0.0.0.0": "127.0.0.1", "[::]": "[::1]"}
+
+
+@dataclass(frozen=True)
+class UpConfig:
+    """What ``apprentice up`` starts and how it supervises it."""
+
+    world: str = "single-room"
+    robot: str = "r1"
+    listen: str = DEFAULT_LISTEN
+    max_restarts: int = 5
+    speed: float = 1.0
+    max_speed: bool = False
+    seed: int = 0
+    out: Path = Path("out")
+    serve: bool = True
+    web_port: int = 9090
+    grpc_port: int = 9876
+    grace: float = 5.0
+    ready_timeout: float = 60.0
+    log_level: str = "INFO"
+
+    def __post_init__(self) -> None:
+        keys.validate_robot(self.robot)
+        match = _ENDPOINT_RE.match(self.listen)
+        if match is None:
+            raise ApprenticeError(
+                f"--listen expects an endpoint such as {DEFAULT_LISTEN} (tcp, udp, tls or quic, "
+                f"then host:port), got {self.listen!r}"
+            )
+        if not 0 < int(match["port"]) < 65536:
+            raise ApprenticeError(
+                "--listen needs a fixed port 1-65535 (the services connect to it), "
+                f"got {self.listen}"
+            )
+        if self.max_restarts < 0:
+            raise ApprenticeError(f"--max-restarts must be 0 or more, got {self.max_restarts}")
+        if not 0.0 < self.speed <= 1000.0:
+            raise ApprenticeError(f"--speed must be in (0, 1000], got {self.speed:g}")
+        for flag, port in (("--web-port", self.web_port), ("--grpc-port", self.grpc_port)):
+            if not 0 < port < 65536:
+                raise ApprenticeError(f"{flag} expects a TCP port 1-65535, got {port}")
+        if self.grace < 0 or not self.ready_timeout > 0:
+            raise ApprenticeError("--grace must be >= 0 and --ready-timeout > 0 seconds")
+
+    @property
+    def connect(self) -> str:
+        """The endpoint the services (and other shells on this machine) connect to."""
+        match = _ENDPOINT_RE.match(self.listen)
+        assert match is not None
+        host = _WILDCARD_HOSTS.get(match["host"], match["host"])
+        return f"{match['proto']}/{host}:{match['port']}"
+
+    @property
+    def bind(self) -> str:
+        """Where the viewer servers bind: the host ``--listen`` names (all for 0.0.0.0)."""
+        match = _ENDPOINT_RE.match(self.listen)
+        assert match is not None
+        return "0.0.0.0" if match["host"] in _WILDCARD_HOSTS else match["host"].strip("[]")
+
+    def service_argv(self, service: str, start: int) -> list[str]:
+        """``apprentice <service> ...`` arguments of the ``start``-th start of ``service``."""
+        common = ["--robot", self.robot, "--log-level", self.log_level]
+        common += ["--mode", "peer", "--connect", self.connect, "--no-multicast"]
+        if service == "robot":
+            pace = ["--max-speed"] if self.max_speed else ["--speed", f"{self.speed:g}"]
+            return ["robot", "--world", self.world, "--seed", str(self.seed), *pace, *common]
+        if service == "features":
+            return ["features", "--log-dir", str(self.out / "logs"), *common]
+        if service == "segmenter":
+            return ["segmenter", *common]
+        if service == "mirror":
+            # A new file per start: a restarted mirror must not overwrite the last recording.
+            stamp = time.strftime("%Y%m%d-%H%M%S")
+            save = self.out / "recordings" / f"{self.robot}-{stamp}-{start + 1}.rrd"
+            args = ["mirror", "--save", str(save)]
+            if self.serve:
+                args += ["--serve", "--bind", self.bind]
+                args += ["--web-port", str(self.web_port), "--grpc-port", str(self.grpc_port)]
+            return [*args, *common]
+        raise ApprenticeError(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
+
+
+class Presence:
+    """The liveliness tokens of one robot's services, kept up to date by a subscriber."""
+
+    def __init__(self, session: zenoh.Session, robot: str) -> None:
+        self._lock = threading.Lock()
+        self._alive: set[str] = set()
+        self.changes: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
+        self._subscriber = session.liveliness().declare_subscriber(
+            keys.alive_key(robot, "*"), self._on_token, history=True
+        )
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        try:
+            _, service = keys.parse_alive_key(str(sample.key_expr))
+        except ApprenticeError:
+            return
+        alive = sample.kind == zenoh.SampleKind.PUT
+        with self._lock:
+            (self._alive.add if alive else self._alive.discard)(service)
+        self.changes.put((service, alive))
+
+    def missing(self, services: Sequence[str]) -> list[str]:
+        """Those of ``services`` with no token on the bus now."""
+        with self._lock:
+            return [s for s in services if s not in self._alive]
+
+    def close(self) -> None:
+        """Undeclare the subscriber."""
+        self._subscriber.undeclare()
+
+
+class _Output:
+    """Children's lines to stderr, prefixed with the service name; notes the viewer URL."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self.viewer_url: str | None = None
+
+    def __call__(self, name: str, line: str) -> None:
+        if _VIEWER_LINE in line:
+            self.viewer_url = line.split(_VIEWER_LINE, 1)[1].strip()
+        with self._lock:
+            sys.stderr.write(f"{name:>9} | {line}\n")
+            sys.stderr.flush()
+
+
+def banner(config: UpConfig, viewer_url: str | None) -> str:
+    """What ``up`` prints when every service is alive: where to connect from elsewhere."""
+    join = f"--robot {config.robot} --connect {config.connect} --no-multicast"
+    lines = [
+        f"apprentice up: ready: {', '.join(SERVICES)} of robot {config.robot} are alive "
+        f"(world {config.world}, bus {config.listen})",
+        f"  console:  apprentice console {join}",
+        f"  watch:    apprentice watch {join}",
+    ]
+    if config.serve:
+        lines.append(f"  viewer:   {viewer_url or 'not announced by the mirror (see its log)'}")
+    lines += [
+        f"  logs:     {config.out / 'logs'} (feature logs), "
+        f"{config.out / 'recordings'} (Rerun recordings)",
+        "Ctrl-C stops everything.",
+    ]
+    return "\n".join(lines)
+
+
+def _service_command(config: UpConfig, service: str) -> Callable[[int], list[str]]:
+    """The argv factory of one service: this Python running ``services.cli``."""
+
+    def argv(start: int) -> list[str]:
+        return [sys.executable, "-m", "services.cli", *config.service_argv(service, start)]
+
+    return argv
+
+
+def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
+    """Supervise the services until ``stop`` is set; 1 when a service exhausted its restarts."""
+    (config.out / "logs").mkdir(parents=True, exist_ok=True)
+    (config.out / "recordings").mkdir(parents=True, exist_ok=True)
+    output = _Output()
+    # Children take their bus from their flags only; our environment must not add to them.
+    clean_env: dict[str, str | None] = {
+        ENV_PREFIX + name: None for name in ("MODE", "CONNECT", "LISTEN", "NO_MULTICAST", "CONFIG")
+    }
+    specs = [ChildSpec(name, _service_command(config, name), env=clean_env) for name in SERVICES]
+    policy = RestartPolicy(max_restarts=config.max_restarts, grace=config.grace)
+    supervisor = Supervisor(specs, policy, output)
+    presence = Presence(session, config.robot)
+    log.info("bus listening on %s; starting %s", config.listen, ", ".join(SERVICES))
+    supervisor.start()
+    try:
+        _watch(config, supervisor, presence, output, stop)
+    finally:
+        log.info("stopping %s", ", ".join(SERVICES))
+        supervisor.stop()
+        presence.close()
+    if supervisor.failed:
+        log.error("stopped because %s", supervisor.failed)
+        return 1
+    log.info("every service stopped")
+    return 0
+
+
+def _watch(
+    config: UpConfig,
+    supervisor: Supervisor,
+    presence: Presence,
+    output: _Output,
+    stop: threading.Event,
+) -> None:
+    """The supervision loop: restarts, readiness, presence changes, until stop or failure."""
+    ready = False
+    complete = False
+    started = time.monotonic()
+    warned = False
+    while not stop.is_set() and supervisor.failed is None:
+        supervisor.poll()
+        while not presence.changes.empty():
+            service, alive = presence.changes.get()
+            if service in SERVICES and ready:
+                log.info("%s of %s is %s", service, config.robot, "alive" if alive else "gone")
+        missing = presence.missing(SERVICES)
+        if not missing and not complete:
+            if not ready:
+                print(banner(config, output.viewer_url), flush=True)
+                ready = True
+            else:
+                log.info("every service is alive again")
+            complete = True
+        elif missing:
+            complete = False
+            if not ready and not warned and time.monotonic() - started > config.ready_timeout:
+                log.warning(
+                    "not ready after %g s: still no liveliness from %s (see their log lines)",
+                    config.ready_timeout,
+                    ", ".join(missing),
+                )
+                warned = True
+        stop.wait(0.1)
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``apprentice up``."""
+    from sim.worlds import WORLDS  # imports MuJoCo: only when up really runs
+
+    p = argparse.ArgumentParser(
+        prog="apprentice up",
+        description="Start the robot, feature, segmenter and mirror services on this machine "
+        "as supervised child processes on one local Zenoh bus: print where to connect "
+        "(console, watch, the Rerun web viewer), restart a service that dies, stop them all "
+        "on Ctrl-C or SIGTERM.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--world", choices=list(WORLDS), default="single-room", help="world to load")
+    p.add_argument("--robot", default="r1", metavar="ID", help="robot id")
+    p.add_argument(
+        "--listen",
+        default=DEFAULT_LISTEN,
+        metavar="ENDPOINT",
+        help="where the bus listens; the services, the console and watch connect here "
+        "(tcp/0.0.0.0:7447 lets other machines join)",
+    )
+    p.add_argument(
+        "--max-restarts",
+        type=int,
+        default=5,
+        metavar="N",
+        help="restarts of one service (backoff 0.5 s doubling to 10 s) before up gives up; the "
+        "count resets once a service has run for 60 s",
+    )
+    pace = p.add_mutually_exclusive_group()
+    pace.add_argument("--speed", type=float, default=1.0, metavar="X", help="real-time factor")
+    pace.add_argument(
+        "--max-speed",
+        action="store_true",
+        help="simulate as fast as the feature service keeps up (scripted demonstrations)",
+    )
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="seed of the laser noise")
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=Path("out"),
+        metavar="DIR",
+        help="where feature logs (DIR/logs) and Rerun recordings (DIR/recordings) go",
+    )
+    p.add_argument("--no-viewer", action="store_true", help="do not serve the Rerun web viewer")
+    p.add_argument("--web-port", type=int, default=9090, metavar="P", help="web viewer port")
+    p.add_argument("--grpc-port", type=int, default=9876, metavar="P", help="viewer gRPC port")
+    p.add_argument(
+        "--grace",
+        type=float,
+        default=5.0,
+        metavar="S",
+        help="seconds a stopping service gets after SIGTERM before SIGKILL",
+    )
+    p.add_argument(
+        "--ready-timeout",
+        type=float,
+        default=60.0,
+        metavar="S",
+        help="seconds after which a warning names the services not alive yet",
+    )
+    p.add_argument(
+        "--log-level",
+        default="INFO",
+        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
+        help="logging threshold of up and of every service (to stderr)",
+    )
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> UpConfig:
+    """The typed config of parsed arguments; bad values raise :class:`ApprenticeError`."""
+    return UpConfig(
+        world=args.world,
+        robot=args.robot,
+        listen=args.listen,
+        max_restarts=args.max_restarts,
+        speed=args.speed,
+        max_speed=args.max_speed,
+        seed=args.seed,
+        out=args.out,
+        serve=not args.no_viewer,
+        web_port=args.web_port,
+        grpc_port=args.grpc_port,
+        grace=args.grace,
+        ready_timeout=args.ready_timeout,
+        log_level=args.log_level,
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Parse ``argv``, open the listening session and supervise until Ctrl-C or SIGTERM."""
+    args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    logging.basicConfig(
+        level=args.log_level,
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+    config = config_from_args(args)
+    stop = stop_event()
+    options = ZenohOptions(mode="peer", listen=(config.listen,), multicast=False)
+    with open_session(options) as session:
+        return run(session, config, stop)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
