@@ -24,7 +24,18 @@ from typing import Literal
 from protocol.errors import ApprenticeError
 
 GripAction = Literal["open", "close", "lift", "lower"]
-Where = str | tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Toward:
+    """The point ``distance`` metres from place ``origin`` in the direction of ``target``."""
+
+    origin: str
+    target: str
+    distance: float
+
+
+Where = str | tuple[float, float] | Toward
 
 
 @dataclass(frozen=True)
@@ -74,15 +85,10 @@ class Enters:
 
 @dataclass(frozen=True)
 class Near:
-    """Fires when the robot's centre comes within ``radius`` metres of ``(x, y)``."""
+    """Fires when the robot's centre comes within ``radius`` metres of the place ``place``."""
 
-    x: float
-    y: float
+    place: str
     radius: float
-
-    def contains(self, x: float, y: float) -> bool:
-        """Whether the point ``(x, y)`` lies within the radius."""
-        return (x - self.x) ** 2 + (y - self.y) ** 2 <= self.radius**2
 
 
 Trigger = Done | Enters | Near
@@ -229,50 +235,61 @@ ZIGZAG = Scenario(
 # 0.34 m short of the box on the line it approaches along, and each drop stops 0.34 m
 # short of the world's drop-* place (beside the partner box, on the centre's side).
 CAMERA_RANGE = 4.0
+#: Axle centre to the centre of a held box (sim.robot.GRASP_OFFSET).
+GRASP = 0.34
 PICK_AND_PLACE = Scenario(
     name="pick-and-place",
     world="pick-and-place",
     features=("object.red.1", "object.red.2", "object.blue.1", "object.blue.2"),
     script=(
-        Goto(((3.3, 1.8), (2.34, 1.8)), name="to-red-1"),
+        Goto((Toward("red-1", "center", 1.3), Toward("red-1", "center", GRASP)), name="to-red-1"),
         Grip("close", name="grab-red-1"),
         Grip("lift"),
-        Goto(((4.2, 3.4), (5.8, 4.55), (7.55, 5.75)), name="carry-red-1"),
+        Goto(
+            (Toward("drop-red", "center", 1.5), Toward("drop-red", "center", GRASP)),
+            name="carry-red-1",
+        ),
         Grip("lower"),
         Grip("open", name="drop-red-1"),
-        Goto(((7.0, 5.37),), name="back-off-red"),
-        Goto(((5.5, 3.5),), name="to-centre"),
-        Goto(((7.91, 1.98),), name="to-blue-1"),
+        Goto((Toward("drop-red", "center", 0.9),), name="back-off-red"),
+        Goto(("center",), name="to-centre"),
+        Goto((Toward("blue-1", "center", GRASP),), name="to-blue-1"),
         Grip("close", name="grab-blue-1"),
         Grip("lift"),
-        Goto(((7.4, 2.3), (4.2, 4.59), (2.64, 5.73)), name="carry-blue-1"),
+        Goto(
+            (
+                Toward("blue-1", "center", 0.9),
+                Toward("drop-blue", "center", 1.5),
+                Toward("drop-blue", "center", GRASP),
+            ),
+            name="carry-blue-1",
+        ),
         Grip("lower"),
         Grip("open", name="drop-blue-1"),
-        Goto(((3.2, 5.32),), name="back-off-blue"),
+        Goto((Toward("drop-blue", "center", 0.9),), name="back-off-blue"),
     ),
     parts=(
         Part("approach-and-take", None, "red-1 in view from the start: drive to it and grasp"),
         Part(
             "carry",
             Done("grab-red-1"),
-            "red-1 held (the camera no longer reports it); "
-            "nothing in view while turning and heading for red-2",
+            "red-1 held (the camera no longer reports it); heading for red-2",
         ),
         Part(
             "approach-and-drop",
-            Near(8.2, 6.2, CAMERA_RANGE),
+            Near("red-2", CAMERA_RANGE),
             "red-2 within sight: approach it and put red-1 down beside it (both reds in view)",
         ),
-        Part("search", Done("back-off-red"), "back off and turn away: nothing in view"),
+        Part("search", Done("back-off-red"), "back off and turn away to the middle"),
         Part(
             "approach-and-take",
             Done("to-centre"),
             "turn towards blue-1 from the middle: approach and grasp it",
         ),
-        Part("carry", Done("grab-blue-1"), "blue-1 held; nothing in view"),
+        Part("carry", Done("grab-blue-1"), "blue-1 held; heading for blue-2"),
         Part(
             "approach-and-drop",
-            Near(2.0, 6.2, CAMERA_RANGE),
+            Near("blue-2", CAMERA_RANGE),
             "blue-2 within sight: approach it and put blue-1 down beside it (both blues in view)",
         ),
     ),

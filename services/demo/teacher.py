@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import queue
 import threading
 import time
@@ -39,7 +40,7 @@ from protocol.messages import (
     decode,
 )
 from protocol.session import JSON, request
-from services.demo.scenarios import Done, Enters, Goto, Near, Scenario, Where
+from services.demo.scenarios import Done, Enters, Goto, Near, Scenario, Toward, Where
 
 log = logging.getLogger("apprentice.demo")
 
@@ -97,6 +98,13 @@ class TeacherResult:
 
 def resolve(where: Where, places: Mapping[str, Point]) -> Point:
     """A map point for a place name or an ``(x, y)`` pair; unknown names list the valid ones."""
+    if isinstance(where, Toward):
+        a, b = resolve(where.origin, places), resolve(where.target, places)
+        norm = math.hypot(b.x - a.x, b.y - a.y)
+        if norm == 0:
+            raise ApprenticeError(f"places {where.origin!r} and {where.target!r} coincide")
+        f = where.distance / norm
+        return Point(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y))
     if isinstance(where, str):
         if where not in places:
             raise ApprenticeError(
@@ -246,8 +254,11 @@ def _accept(session: zenoh.Session, robot: str, command: str, message: object) -
 class _Truth:
     """Fires the scenario's part triggers, in order, from the state stream."""
 
-    def __init__(self, scenario: Scenario, base_tasks: int) -> None:
+    def __init__(
+        self, scenario: Scenario, base_tasks: int, places: Mapping[str, Point] | None = None
+    ) -> None:
         self.scenario = scenario
+        self.places = dict(places or {})
         self.ends = scenario.step_task_ends()
         self.base = base_tasks
         self.next = 1
@@ -269,8 +280,9 @@ class _Truth:
                 fired = trigger.contains(state.pose.x, state.pose.y)
                 what = "entered " + _region_text(trigger)
             elif isinstance(trigger, Near):
-                fired = trigger.contains(state.pose.x, state.pose.y)
-                what = f"within {trigger.radius:g} m of ({trigger.x:g}, {trigger.y:g})"
+                p = self.places[trigger.place]
+                fired = math.hypot(state.pose.x - p.x, state.pose.y - p.y) <= trigger.radius
+                what = f"within {trigger.radius:g} m of {trigger.place}"
             else:  # pragma: no cover - Scenario.check refuses this
                 raise ApprenticeError(f"part {parts[self.next].label!r} has no trigger")
             if not fired:
@@ -309,7 +321,7 @@ def run_teacher(
         world_map = query_map(session, robot, config.discovery_timeout, check)
         wait_alive(session, robot, config.services, config.discovery_timeout, check)
         first = _first_state(bus, config.discovery_timeout)
-        truth = _Truth(scenario, first.tasks_done)
+        truth = _Truth(scenario, first.tasks_done, places)
         total = scenario.task_count()
         demo = _start_demo(
             session,
