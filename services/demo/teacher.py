@@ -387,6 +387,20 @@ def run_teacher(
                 and state.nav == "idle"
             ):
                 break
+        # The robot may still brake for a few ticks after its last task: stop the
+        # demonstration only once sim time has stopped advancing, so the last frame is the
+        # same in every run (a max-speed robot with no work does not tick).
+        quiet_since = time.monotonic()
+        while time.monotonic() - quiet_since < 0.5:
+            try:
+                later = bus.states.get(timeout=0.1)
+            except queue.Empty:
+                continue
+            if later.t > state.t:
+                state = later
+                path.append((state.t, state.pose.x, state.pose.y, state.pose.theta))
+                truth.feed(state)
+                quiet_since = time.monotonic()
         if truth.next < len(scenario.parts):
             warnings.append(
                 f"part {scenario.parts[truth.next].label!r} never began: its trigger did not fire"
