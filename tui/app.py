@@ -46,6 +46,7 @@ from tui.widgets.boundaries import BoundaryLog
 from tui.widgets.demo import DemoPanel
 from tui.widgets.goto import GotoScreen
 from tui.widgets.gripper import GripperPanel
+from tui.widgets.help import HelpScreen
 from tui.widgets.map import MapView
 from tui.widgets.meters import FeatureMeters
 from tui.widgets.status import MessageLine, StatusBar
@@ -61,7 +62,7 @@ CSS = """
 .panel:focus-within { border-top: solid $accent; }
 MapView { border: round $primary-darken-1; border-title-color: $text-accent; }
 MapView:focus { border: round $accent; }
-#meters { height: auto; max-height: 8; }
+#meters { height: auto; max-height: 7; overflow-y: auto; }
 """
 
 
@@ -355,11 +356,8 @@ class ApprenticeConsole(App[None]):
         self.perform(self.teaching.demo(self.recording, chosen))
 
     def action_help(self) -> None:
-        """Show or hide the key help panel."""
-        if self.screen.query("HelpPanel"):
-            self.action_hide_help_panel()
-        else:
-            self.action_show_help_panel()
+        """Show every key and the map's legend."""
+        self.push_screen(HelpScreen())
 
 
 def create_app(config: ConsoleConfig, session: zenoh.Session) -> ApprenticeConsole:

@@ -27,7 +27,7 @@ def summary_text(summary: DemoSummary) -> Text:
     )
     for segment in summary.segments:
         text.append(
-            f"\n  seg {segment.index}  {segment.t_start:6.1f}-{segment.t_end:6.1f} s  "
+            f"\n  seg {segment.index}  {segment.t_start:.1f}-{segment.t_end:.1f} s  "
             + (" ".join(segment.features) or "-")
         )
     return text

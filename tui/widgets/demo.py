@@ -22,7 +22,7 @@ class DemoPanel(Vertical):
     DEFAULT_CSS = """
     DemoPanel { height: auto; }
     DemoPanel SelectionList { height: auto; max-height: 6; border: none; padding: 0; }
-    DemoPanel #feature-help { height: 2; color: $text-muted; }
+    DemoPanel #feature-help { height: auto; max-height: 3; color: $text-muted; }
     DemoPanel #demo-toggle { width: 100%; }
     """
 
@@ -122,5 +122,5 @@ class DemoPanel(Vertical):
             help_line.update("" if names else "Waiting for the feature service...")
             return
         spec = self.specs[names[index]]
-        unit = f" [{spec.low:g}..{spec.high:g} {spec.unit}]".rstrip()
-        help_line.update(f"{spec.description or spec.name}{unit}")
+        scale = f"{spec.low:g}..{spec.high:g} {spec.unit}".rstrip()
+        help_line.update(f"{scale} · {spec.description or spec.name}")

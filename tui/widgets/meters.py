@@ -13,7 +13,7 @@ def meter_line(spec: FeatureSpec, value: float | None, width: int, name_width: i
     """``name ███░░░ 1.23 m`` fitted to ``width`` cells; ``no data`` for a null value."""
     name = spec.name[:name_width].ljust(name_width)
     reading = "no data" if value is None else f"{value:.2f} {spec.unit}".rstrip()
-    bar_width = max(width - name_width - len(reading) - 3, 3)
+    bar_width = max(width - name_width - len(reading) - 2, 3)
     line = Text(name + " ", style="bold" if value is not None else "dim")
     if value is None:
         line.append("·" * bar_width, style="grey35")
@@ -34,7 +34,7 @@ class FeatureMeters(Widget):
     FeatureMeters { height: auto; min-height: 1; }
     """
 
-    specs: reactive[tuple[FeatureSpec, ...]] = reactive(())
+    specs: reactive[tuple[FeatureSpec, ...]] = reactive((), layout=True)
     frame: reactive[FeatureFrame | None] = reactive(None)
 
     def render(self) -> Text:
