@@ -137,6 +137,7 @@ def run(
             )
             subscribers.append(subscriber)
             listeners.append(subscriber.sample_miss_listener(missed(key)))
+        log.info("watching boundaries and demonstration events of %s", config.robot)
         return _print_loop(inbox, config, stop, deadline, out, err)
     finally:
         for listener in listeners:

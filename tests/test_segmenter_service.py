@@ -14,6 +14,7 @@ from test_segmenter_service_support import (
     FeaturePublisher,
     as_dicts,
     batch_boundaries,
+    frame_completing,
     offline_boundaries,
     segmenter_running,
     wait_until,
@@ -21,22 +22,10 @@ from test_segmenter_service_support import (
 )
 
 from protocol import keys
-from protocol.messages import Boundary, FeatureFrame, SegmenterParams
+from protocol.messages import Boundary, SegmenterParams
 from protocol.session import ZenohOptions, open_session
-from services.segmenter.core import Segmenter
 from services.segmenter.service import SegmenterConfig
-from services.segmenter.synthetic import SyntheticDemo, make_demo
-
-
-def frame_completing(synthetic: SyntheticDemo, frames: list[FeatureFrame], count: int) -> int:
-    """Index of the frame after which the streaming core has emitted ``count`` boundaries."""
-    segmenter = Segmenter.from_params(synthetic.specs, SegmenterParams())
-    found = 0
-    for i, frame in enumerate(frames):
-        found += len(segmenter.push(frame).boundaries)
-        if found >= count:
-            return i
-    raise AssertionError(f"only {found} boundaries before the end, wanted {count}")
+from services.segmenter.synthetic import make_demo
 
 
 def by_index(boundaries: list[Boundary]) -> list[Boundary]:

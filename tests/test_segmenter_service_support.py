@@ -271,6 +271,17 @@ def test_collector_gets_what_a_publisher_cached_before_it_joined(
         boundaries.undeclare()
 
 
+def frame_completing(synthetic: SyntheticDemo, frames: list[FeatureFrame], count: int) -> int:
+    """Index of the frame after which the streaming core has emitted ``count`` boundaries."""
+    segmenter = Segmenter.from_params(synthetic.specs, SegmenterParams())
+    found = 0
+    for i, frame in enumerate(frames):
+        found += len(segmenter.push(frame).boundaries)
+        if found >= count:
+            return i
+    raise AssertionError(f"only {found} boundaries before the end, wanted {count}")
+
+
 def offline_boundaries(path: Path) -> list[dict[str, Any]]:
     """The boundaries ``apprentice segment --json`` finds in the log at ``path``."""
     raise NotImplementedError("waiting for services.segmenter.offline")

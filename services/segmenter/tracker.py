@@ -253,6 +253,8 @@ class RobotTracker:
                 )
             return
         self._push(demo, frame, now)
+        if demo.ended is not None:
+            self._check(demo, now)  # this may have been its last frame
 
     def tick(self, now: float) -> None:
         """Apply the wall-clock rules: lost starts, late ends, interrupted and idle demos."""
