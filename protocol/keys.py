@@ -186,6 +186,16 @@ def parse_alive_key(key: str) -> tuple[str, str]:
     return _parse("/".join(parts[:-1]), "alive"), parts[-1]
 
 
+def robot_topics_key(robot: str) -> str:
+    """Every one-chunk key of ``robot`` (``state``, ``detections``, ``scan``, ...) as a wildcard.
+
+    One subscriber on it gets the robot service's messages in the order they were
+    published; separate subscribers' callbacks may interleave. Dispatch on the sample's
+    key (e.g. with :func:`parse_scan_key`).
+    """
+    return _build(robot, "*")
+
+
 def robot_of(key: str) -> str:
     """The robot chunk of any Apprentice key (for routing in ``*`` subscribers)."""
     parts = str(key).split("/")

@@ -159,8 +159,11 @@ class PurePursuit:
         """``(v, omega, arrived)`` for the robot at ``pose``, ``s`` metres along ``route``."""
         lim = self.limits
         x, y, theta = pose
+        wanted = -1.0 if route.reverse else 1.0
         if self.speed < 1e-3:
-            self.direction = -1.0 if route.reverse else 1.0
+            self.direction = wanted
+        elif wanted != self.direction:  # change of direction: brake straight first
+            return (*self._limit(0.0, 0.0, dt), False)
         # Reversing is pure pursuit for a robot facing backwards; omega keeps its sign.
         heading = wrap(theta + math.pi) if self.direction < 0 else theta
         end = route.point_at(route.length)
@@ -168,9 +171,10 @@ class PurePursuit:
         remaining = route.length - s
         if to_end < self.goal_tolerance and remaining < 0.2:
             return (*self._limit(0.0, 0.0, dt), True)
-        # Overshot by a little (the goal is now behind): stop rather than turn back.
+        # Overshot by a little after driving the route (the goal is now just behind):
+        # stop rather than turn back.
         behind = abs(wrap(math.atan2(end[1] - y, end[0] - x) - heading)) > math.pi / 2
-        if behind and remaining < 0.2 and to_end < 0.1:
+        if behind and s > 0.0 and remaining < 0.2 and to_end < 0.1:
             return (*self._limit(0.0, 0.0, dt), True)
         look = min(0.3 + 0.5 * self.speed, 0.9)
         tx, ty = end if remaining < look else route.point_at(s + look)

@@ -1,10 +1,12 @@
 """``pick-and-place``: an open area with two red and two blue boxes.
 
 The task of the paper's fourth demonstration: put like-colored boxes together. The
-boxes sit near the four corners, red on one diagonal and blue on the other, so that the
-route red-1 -> red-2 -> blue-1 -> blue-2 has stretches where the camera (60 degrees,
-4 m) sees no box, and the robot starts where two boxes are in view at once. ``drop-*``
-places are beside the box of the same color, where the carried box can be put down.
+boxes sit at the corners of a 6 x 3.2 m rectangle, red on one diagonal and blue on the
+other, so the route red-1 -> red-2 -> blue-1 -> blue-2 has stretches where the camera
+(60 degrees, 4 m) sees no box; the robot starts facing red-1 and blue-2 at once, and
+from the middle of the area, facing east (or west), two boxes are in view again.
+``drop-*`` places are beside the box of the same color, where the carried box can be put
+down.
 """
 
 from __future__ import annotations
@@ -23,11 +25,11 @@ def build(
     width: float = 10.0,
     depth: float = 8.0,
     box_size: float = 0.22,
-    red_1: Position = (2.0, 1.8),
-    red_2: Position = (8.2, 6.2),
-    blue_1: Position = (8.2, 1.8),
-    blue_2: Position = (2.0, 6.2),
-    start: tuple[float, float, float] = (5.0, 3.2, math.pi),
+    red_1: Position = (2.0, 2.4),
+    red_2: Position = (8.0, 5.6),
+    blue_1: Position = (8.0, 2.4),
+    blue_2: Position = (2.0, 5.6),
+    start: tuple[float, float, float] = (5.2, 4.0, math.pi),
     drop_gap: float = 0.45,
     thickness: float = 0.1,
 ) -> World:

@@ -1,0 +1,157 @@
+"""The task queue: append/replace/clear/stop, queued gripper actions, and every refusal.
+
+A refused command raises CommandRejected saying why, and changes nothing: the robot
+keeps running its current plan.
+"""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from protocol.messages import (
+    GripperCommand,
+    Point,
+    Pose2D,
+    StopCommand,
+    WaypointsCommand,
+)
+from sim.errors import CommandRejected
+from sim.robot import grasp_point
+from sim.simulation import Simulation
+from sim.worlds import load
+from sim.worlds.base import World, rect_room
+
+
+def append(*points: tuple[float, float]) -> WaypointsCommand:
+    return WaypointsCommand(action="append", points=[Point(x, y) for x, y in points])
+
+
+@pytest.fixture
+def sim() -> Simulation:
+    return Simulation(load("single-room"), seed=0)
+
+
+def test_waypoints_are_driven_in_order_through_the_queue(sim: Simulation) -> None:
+    sim.command(append((2.0, 1.8), (3.0, 2.0)))
+    sim.command(append((3.5, 1.6)))
+    state = sim.state("r1")
+    assert [(p.x, p.y) for p in state.waypoints] == [(2.0, 1.8), (3.0, 2.0), (3.5, 1.6)]
+    assert state.tasks_pending == 3
+    sim.step()
+    assert sim.state("r1").nav == "driving" and len(sim.state("r1").path) >= 2
+    assert sim.run_until_idle(60.0)
+    state = sim.state("r1")
+    assert state.tasks_done == 3 and state.tasks_pending == 0 and state.waypoints == []
+    assert math.hypot(state.pose.x - 3.5, state.pose.y - 1.6) < 0.05
+
+
+def test_replace_clear_and_stop(sim: Simulation) -> None:
+    sim.command(append((4.0, 1.8)))
+    sim.advance(2.0)
+    sim.command(WaypointsCommand(action="replace", points=[Point(1.5, 1.8)]))
+    assert [(p.x, p.y) for p in sim.state("r1").waypoints] == [(1.5, 1.8)]
+    assert sim.run_until_idle(30.0)
+    assert abs(sim.pose().x - 1.5) < 0.05
+    sim.command(append((4.0, 1.8)))
+    sim.advance(2.0)
+    sim.command(WaypointsCommand(action="clear"))
+    assert sim.state("r1").tasks_pending == 0
+    assert sim.run_until_idle(5.0)  # brakes to a standstill short of the goal
+    assert sim.pose().x < 3.5 and abs(sim.velocity()[0]) < 0.02
+    sim.command(append((4.0, 1.8)))
+    sim.advance(2.0)
+    sim.command(StopCommand())
+    assert sim.state("r1").tasks_pending == 0
+    assert sim.run_until_idle(5.0)
+
+
+def test_queued_gripper_action_runs_after_the_waypoints_before_it() -> None:
+    world = load("pick-and-place")
+    sim = Simulation(world)
+    box = world.places["red-1"]
+    pre = (box.x + 1.0, box.y)
+    sim.command(append(pre, grasp_point(box.x, box.y, *pre)))
+    sim.command(GripperCommand(action="close", queued=True))
+    sim.command(append((5.0, 3.0)))
+    assert sim.state("r1").tasks_pending == 4
+    while sim.state("r1").tasks_done < 2:  # still driving: the paddles stay open
+        assert sim.state("r1").gripper.open
+        sim.step()
+    assert sim.run_until_idle(60.0)
+    state = sim.state("r1")
+    assert state.tasks_done == 4 and state.gripper.holding == "red-1"
+    assert math.hypot(state.pose.x - 5.0, state.pose.y - 3.0) < 0.05
+
+
+def test_an_immediate_gripper_action_runs_while_driving(sim: Simulation) -> None:
+    sim.command(append((4.0, 1.8)))
+    sim.advance(1.0)
+    sim.command(GripperCommand(action="lift"))
+    assert sim.state("r1").gripper.raised and sim.state("r1").nav == "driving"
+
+
+def assert_refused_and_unchanged(sim: Simulation, command: object, match: str) -> None:
+    before = sim.state("r1")
+    with pytest.raises(CommandRejected, match=match):
+        sim.command(command)  # type: ignore[arg-type]
+    after = sim.state("r1")
+    assert after.waypoints == before.waypoints and after.tasks_pending == before.tasks_pending
+    assert after.gripper == before.gripper
+
+
+def test_bad_waypoints_are_refused_and_the_plan_keeps_running(sim: Simulation) -> None:
+    sim.command(append((4.0, 1.8)))
+    sim.advance(1.0)
+    ob = sim.world.places["obstacle"]
+    cases = [
+        (append((30.0, 1.0)), r"outside the map: expected x in \[-0.05, 12.55\]"),
+        (append((2.0, -3.0)), "outside the map"),
+        (append((2.0, 1.0)), "inside a wall or obstacle"),
+        (append((ob.x, ob.y)), "inside a wall or obstacle"),
+        (append((ob.x + 0.55, ob.y)), "0.20 m from a wall or obstacle.*0.45 m of clearance"),
+        (
+            append((5.0, 5.0), (float("nan"), 1.0)),
+            "waypoint 2 has a coordinate that is not a finite",
+        ),
+        (WaypointsCommand(action="append"), "needs at least one point"),
+        (WaypointsCommand(action="replace"), "needs at least one point.*clear"),
+    ]
+    for command, match in cases:
+        assert_refused_and_unchanged(sim, command, match)
+    # A refused replace keeps the old plan too.
+    assert_refused_and_unchanged(
+        sim, WaypointsCommand(action="replace", points=[Point(99.0, 0.0)]), "outside the map"
+    )
+    assert sim.run_until_idle(30.0)
+    assert abs(sim.pose().x - 4.0) < 0.05 and sim.state("r1").tasks_done == 1
+
+
+def test_an_unreachable_goal_is_refused() -> None:
+    # A closed 2 x 2 m room inside a 10 x 10 m one: its inside is free but walled off.
+    walls = (*rect_room(0.0, 0.0, 10.0, 10.0), *rect_room(6.0, 6.0, 8.0, 8.0))
+    world = World(name="test-closed", walls=tuple(walls), start=Pose2D(2.0, 2.0, 0.0))
+    sim = Simulation(world)
+    assert_refused_and_unchanged(sim, append((7.0, 7.0)), "no path to waypoint 1.*walled off")
+    # The second point of a command is planned from the first.
+    assert_refused_and_unchanged(sim, append((4.0, 4.0), (7.0, 7.0)), "waypoint 2")
+    sim.command(append((4.0, 4.0)))  # a reachable one still works
+
+
+def test_gripper_refusals(sim: Simulation) -> None:
+    world = load("pick-and-place")
+    psim = Simulation(world)
+    box = world.places["red-1"]
+    pre = (box.x + 1.0, box.y)
+    psim.command(append(pre, grasp_point(box.x, box.y, *pre)))
+    psim.command(GripperCommand(action="close", queued=True))
+    assert_refused_and_unchanged(
+        psim, GripperCommand(action="close", queued=True), "will still be closed.*open first"
+    )
+    assert psim.run_until_idle(60.0)
+    assert psim.state("r1").gripper.holding == "red-1"
+    assert_refused_and_unchanged(psim, GripperCommand(action="close"), "already holding red-1")
+    assert_refused_and_unchanged(psim, GripperCommand(action="close", queued=True), "holding red-1")
+    psim.command(GripperCommand(action="open", queued=True))
+    psim.command(GripperCommand(action="close", queued=True))  # fine after an open
