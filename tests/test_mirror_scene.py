@@ -119,12 +119,15 @@ def test_out_of_order_boundaries_show_only_those_up_to_each_time(recorded: Recor
     mirror.handle("r1", boundary(1, 2.0))
     mirror.handle("r1", boundary(2, 5.0))
     mirror.handle("r1", boundary(2, 5.0))  # history and live overlap: once
+    mirror.handle("r1", boundary(4, 9.0))
+    mirror.handle("r1", boundary(4, 9.5))  # a boundary that changed: its square moves
     rec = close()
     squares = rec["/r1/boundaries"]
     assert latest(squares, "Boxes2D:labels", at=3.0) == ["1"]
     assert latest(squares, "Boxes2D:labels", at=6.0) == ["1", "2"]
-    assert latest(squares, "Boxes2D:labels") == ["1", "2", "3"]
-    assert latest(squares, "Boxes2D:centers") == [[2.0, 0.0], [5.0, 0.0], [8.0, 0.0]]
+    assert latest(squares, "Boxes2D:labels", at=9.2) == ["1", "2", "3"]
+    assert latest(squares, "Boxes2D:labels") == ["1", "2", "3", "4"]
+    assert latest(squares, "Boxes2D:centers") == [[2.0, 0.0], [5.0, 0.0], [8.0, 0.0], [9.5, 0.0]]
     texts = [r.get("TextLog:text")[0] for r in rec["/r1/events"]]
     assert sum(x.startswith("boundary 2 ") for x in texts) == 1
 

@@ -472,10 +472,12 @@ def test_one_mirror_serves_every_robot(
     mirror = start_mirror(
         mirror_peer, MirrorConfig(robot="*", outputs=OutputConfig(save=rrd), map_retry=0.1)
     )
-    wait_until(lambda: mirror_alive(bus, "r1"), what="the mirror's '*' liveliness token")
     sides = [FakeRobotSide(bus, "r1"), FakeRobotSide(bus, "r2")]
     try:
         wait_until(lambda: mirror.drew("r1", maps=1) and mirror.drew("r2", maps=1), what="two maps")
+        # One token per robot drawn, none for robots that do not exist.
+        wait_until(lambda: mirror_alive(bus, "r1") and mirror_alive(bus, "r2"), what="tokens")
+        assert not mirror_alive(bus, "r3")
         wait_until(lambda: all(side.matched() for side in sides), what="subscribers")
         for side in sides:
             for i in range(21):

@@ -87,6 +87,7 @@ class RobotScene:
         self._demos_started: set[str] = set()
         self._frames: dict[str | None, int] = {}
         self._boundaries: dict[str, dict[int, _BoundaryMark]] = {}
+        self._unsettled = 0  # boundaries waiting for a pose: states skip the search when 0
 
     # --- helpers -----------------------------------------------------------------------------
 
@@ -297,7 +298,11 @@ class RobotScene:
                 old.boundary.t,
                 boundary.t,
             )
+        if old is None or old.settled:
+            self._unsettled += 1
         marks[boundary.index] = _BoundaryMark(boundary)
+        if old is not None and old.xy is not None:
+            self._draw_squares(marks, since=old.boundary.t)  # take the old square away
         b = boundary
         self._event(
             b.t,
@@ -319,6 +324,8 @@ class RobotScene:
 
     def _place_pending(self, *, final: bool) -> None:
         """Place boundaries whose time the poses now cover; redraw each affected demo."""
+        if not self._unsettled:
+            return
         last = self._poses.last_t
         for demo, marks in self._boundaries.items():
             changed: float | None = None
@@ -332,6 +339,7 @@ class RobotScene:
                     xy = None if near is None else near[:2]
                     if xy is None:
                         mark.settled = True
+                        self._unsettled -= 1
                         log.warning(
                             "boundary %d of demo %s at t=%.2f s: the mirror saw no pose of "
                             "robot %s near that time, so it is not drawn on the map",
@@ -344,20 +352,20 @@ class RobotScene:
                 if xy is None:
                     continue  # the robot's state for that time has not arrived yet
                 mark.xy, mark.settled = xy, True
+                self._unsettled -= 1
                 changed = t if changed is None else min(changed, t)
             if changed is not None:
                 self._draw_squares(marks, since=changed)
 
     def _draw_squares(self, marks: dict[int, _BoundaryMark], *, since: float) -> None:
-        """At each placed boundary's time, the set of squares up to that time."""
+        """From ``since`` on, at each placed boundary's time, the squares up to that time."""
         placed = sorted(
             (m.boundary.t, m.boundary.index, m.xy) for m in marks.values() if m.xy is not None
         )
-        for i, (t, _, _) in enumerate(placed):
-            if t >= since:
-                self._at(t)
-                squares = [(index, xy[0], xy[1]) for _, index, xy in placed[: i + 1]]
-                self.rec.log(self.paths.boundaries, drawing.boundary_squares(squares))
+        for t in sorted({since} | {tb for tb, _, _ in placed if tb >= since}):
+            squares = [(index, xy[0], xy[1]) for tb, index, xy in placed if tb <= t]
+            self._at(t)
+            self.rec.log(self.paths.boundaries, drawing.boundary_squares(squares))
 
     # --- demonstration lifecycle -------------------------------------------------------------
 

@@ -1,6 +1,7 @@
 """The mirror service: subscribes to one robot (or every robot) and draws it into Rerun.
 
-``run(session, config, stop)`` declares the subscriptions and a liveliness token, then
+``run(session, config, stop)`` declares the subscriptions and a liveliness token
+(serving ``*``: one per robot drawn, like the segmenter), then
 its own thread is the one worker that decodes and logs; Zenoh callbacks only store
 payloads in an :class:`Inbox`. Boundaries, lifecycle events, feature specs and
 candidates use advanced subscribers with history, so a mirror that starts late still
@@ -94,13 +95,19 @@ class _Drops:
 
 
 class _Worker:
-    """Decodes inbox items and hands them to the :class:`Mirror`; asks for missing maps."""
+    """Decodes inbox items and hands them to the :class:`Mirror`; asks for missing maps.
 
-    def __init__(self, mirror: Mirror, maps: MapFetcher) -> None:
+    Serving ``*``, it declares ``alive_key(robot, "mirror")`` for each robot it has drawn
+    (as the segmenter does): a token under a wildcard would claim robots that may not exist.
+    """
+
+    def __init__(self, mirror: Mirror, maps: MapFetcher, session: zenoh.Session | None) -> None:
         self.mirror = mirror
         self.maps = maps
         self.drops = _Drops()
-        self._asked: set[str] = set()
+        self._session = session
+        self._seen: set[str] = set()
+        self.tokens: list[Any] = []
 
     def progress(self) -> Progress:
         drops = self.drops.by_robot()
@@ -136,12 +143,16 @@ class _Worker:
         try:
             if not self.mirror.handle(robot, message):
                 self.drops.drop(item.key, "payload names another robot")
+                return
         except Exception:  # a drawing bug must not stop the mirror of every other message
             log.exception("failed to draw a %s from %s", type(message).__name__, item.key)
-        if item.kind != "map" and robot not in self._asked:
-            self._asked.add(robot)
+        if robot not in self._seen:
+            self._seen.add(robot)
             if self.mirror.scene(robot).world is None:
                 self.maps.want(robot)
+            if self._session is not None:
+                token = self._session.liveliness().declare_token(keys.alive_key(robot, "mirror"))
+                self.tokens.append(token)
 
 
 def run(
@@ -165,16 +176,19 @@ def run(
     mirror = Mirror(recording.stream, () if robot == keys.ANY_ROBOT else (robot,))
     inbox = Inbox()
     maps = MapFetcher(session, inbox, retry=config.map_retry, timeout=config.map_timeout)
-    worker = _Worker(mirror, maps)
+    every_robot = robot == keys.ANY_ROBOT
+    worker = _Worker(mirror, maps, session if every_robot else None)
     declared: list[Any] = []
-    token = None
     try:
-        token = session.liveliness().declare_token(keys.alive_key(robot, "mirror"))
+        if not every_robot:
+            worker.tokens.append(
+                session.liveliness().declare_token(keys.alive_key(robot, "mirror"))
+            )
         declared.extend(_subscribe(session, robot, inbox, maps))
         maps.start()
-        if robot != keys.ANY_ROBOT:
+        if not every_robot:
             maps.want(robot)
-        log.info("mirror of %s running", "every robot" if robot == keys.ANY_ROBOT else robot)
+        log.info("mirror of %s running", "every robot" if every_robot else robot)
         overflowed = 0
         while not stop.is_set():
             if inbox.wait(0.1):
@@ -193,7 +207,7 @@ def run(
         worker.process(inbox.take())  # what arrived before the subscriptions closed
         mirror.finish()
         recording.close()
-        if token is not None:
+        for token in worker.tokens:
             token.undeclare()
         log.info("mirror stopped; recording closed")
 
