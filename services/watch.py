@@ -45,6 +45,15 @@ LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 Event = Boundary | DemoStarted | DemoEnded | DemoSummary
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows defaults, except empty ones ("None", "False", "[]") that say nothing."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        if action.default in (None, False, []):
+            return action.help or ""
+        return super()._get_help_string(action) or ""
+
+
 @dataclass(frozen=True)
 class WatchConfig:
     """What ``apprentice watch`` prints and when it stops."""
@@ -209,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
         "summary with segments) as they arrive, one readable line each or JSON lines. "
         "Joining late prints the current demonstration's history first; duplicates are "
         "dropped; missed samples are reported on stderr.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     parser.add_argument("--robot", default="r1", metavar="ID|*", help="robot to watch, or '*'")
     parser.add_argument(
@@ -227,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         metavar="S",
-        help="exit after S seconds (default: run until Ctrl-C)",
+        help="exit after S seconds (without it: run until Ctrl-C)",
     )
     parser.add_argument(
         "--log-level", default="WARNING", type=str.upper, choices=LOG_LEVELS, help="log verbosity"

@@ -8,6 +8,7 @@ import threading
 from collections.abc import Callable
 from pathlib import Path
 
+import msgspec
 import zenoh
 from test_segmenter_service_support import (
     Collector,
@@ -15,14 +16,14 @@ from test_segmenter_service_support import (
     as_dicts,
     batch_boundaries,
     frame_completing,
-    offline_boundaries,
+    offline_summary,
     segmenter_running,
     wait_until,
     write_demo_log,
 )
 
 from protocol import keys
-from protocol.messages import Boundary, SegmenterParams
+from protocol.messages import Boundary
 from protocol.session import ZenohOptions, open_session
 from services.segmenter.service import SegmenterConfig
 from services.segmenter.synthetic import make_demo
@@ -42,7 +43,8 @@ def test_a_recorded_log_through_the_service_gives_the_offline_boundaries(
     synthetic = make_demo(7, duration=120.0)
     log = tmp_path / "demo-1.jsonl"
     write_demo_log(log, synthetic)
-    expected = offline_boundaries(log)
+    offline = offline_summary(log)
+    expected = as_dicts(offline.boundaries)
     assert len(expected) >= 4, "the seeded log should have several boundaries"
 
     service, feature, watcher = peers(), peers(), peers()
@@ -50,14 +52,12 @@ def test_a_recorded_log_through_the_service_gives_the_offline_boundaries(
     publisher = FeaturePublisher(feature)
     try:
         with segmenter_running(service, SegmenterConfig(robot="r1")):
-            publisher.play(synthetic, "demo-1")
+            publisher.play(synthetic, "demo-1")  # the log's frames, as the feature service
             summary = collector.wait_summary("demo-1")
-        got = collector.boundary_list("demo-1")
-        assert as_dicts(got) == expected  # same messages, same order, none twice
-        assert as_dicts(summary.boundaries) == expected
-        assert [s.index for s in summary.segments] == list(range(1, len(expected) + 2))
-        assert summary.t_start == 0.0 and summary.t_end == synthetic.t[-1]
-        assert summary.params == SegmenterParams()
+        # Exactly the offline boundaries, in order, none twice, none missing.
+        assert as_dicts(collector.boundary_list("demo-1")) == expected
+        # And the same summary: boundaries, segments, span and parameters.
+        assert msgspec.to_builtins(summary) == msgspec.to_builtins(offline)
     finally:
         publisher.close()
         collector.close()

@@ -8,6 +8,9 @@ subscriber does, :func:`segmenter_running` runs the real service's ``run`` in a 
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Sequence
@@ -282,6 +285,16 @@ def frame_completing(synthetic: SyntheticDemo, frames: list[FeatureFrame], count
     raise AssertionError(f"only {found} boundaries before the end, wanted {count}")
 
 
-def offline_boundaries(path: Path) -> list[dict[str, Any]]:
-    """The boundaries ``apprentice segment --json`` finds in the log at ``path``."""
-    raise NotImplementedError("waiting for services.segmenter.offline")
+def offline_summary(path: Path) -> DemoSummary:
+    """What ``apprentice segment --json`` (the real command, in a subprocess) finds in ``path``."""
+    root = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, "-m", "services.cli", "segment", "--json", str(path)],
+        capture_output=True,
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr.decode()
+    return decode(done.stdout, DemoSummary)

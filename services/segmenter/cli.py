@@ -14,6 +14,7 @@ from protocol.errors import ApprenticeError
 from protocol.messages import SegmenterParams
 from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
 from services.segmenter.service import SegmenterConfig, run
+from services.watch import HelpFormatter
 
 LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
@@ -28,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
         "publish per-feature candidates, behavior boundaries (as soon as they are certain) and "
         "a summary when each demonstration ends. Starting or restarting mid-demonstration "
         "replays it from the feature service's history and reaches the same boundaries.",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=HelpFormatter,
     )
     parser.add_argument(
         "--robot",
