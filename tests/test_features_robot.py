@@ -1,5 +1,7 @@
 """The feature service with the REAL robot service, both running in threads on their own peers.
 
+The log it writes then goes through ``apprentice segment``.
+
 The robot runs ``--max-speed`` in the single-room world: it drives along the hallway into
 the room while a demonstration records ``wall.left`` and ``wall.right``. The hallway is
 1.6 m wide (0.56 m of clearance on each side); in the room the left wall is far beyond
@@ -24,14 +26,17 @@ from protocol.messages import (
     DemoCommand,
     DemoEnded,
     DemoEvent,
+    DemoSummary,
     Point,
     RobotState,
     WaypointsCommand,
     decode,
 )
 from protocol.session import request
+from services.cli import main as apprentice
 from services.features.service import FeaturesConfig
 from services.features.service import run as run_features
+from services.segmenter.offline import segment_log
 
 robot_service = pytest.importorskip("services.robot.service")
 robot_config = pytest.importorskip("services.robot.config")
@@ -91,7 +96,7 @@ def services(peers: Callable[[], zenoh.Session], tmp_path: Path) -> Iterator[zen
 
 
 def test_hallway_walls_are_steady_and_the_left_one_vanishes_in_the_room(
-    services: zenoh.Session,
+    services: zenoh.Session, capsys: pytest.CaptureFixture[str]
 ) -> None:
     client = services
     poses: dict[float, float] = {}
@@ -164,3 +169,17 @@ def test_hallway_walls_are_steady_and_the_left_one_vanishes_in_the_room(
     assert statistics.fmean(r for r in right if r is not None) == pytest.approx(
         ROOM_RIGHT_CLEARANCE, abs=0.1
     )
+
+    # The written log round-trips through `apprentice segment`: it reads every frame of
+    # demo-1 over the whole span, and at the hallway exit (where wall.left vanished) both
+    # features mark the event: wall.right's cost peaks on its step, wall.left disappears.
+    capsys.readouterr()
+    assert apprentice(["segment", "--json", ended.log]) == 0
+    summary = decode(capsys.readouterr().out, DemoSummary)
+    assert (summary.robot, summary.demo) == ("r1", "demo-1")
+    assert (summary.t_start, summary.t_end) == (log.frames[0].t, log.frames[-1].t)
+    assert all(summary.t_start <= b.t <= summary.t_end for b in summary.boundaries)
+    exit_t = next(f.t for f in log.frames if f.values["wall.left"] is None)
+    candidates = segment_log(Path(ended.log)).result.candidates
+    near_exit = {(c.feature, c.kind) for c in candidates if abs(c.t - exit_t) <= 0.5}
+    assert {("wall.right", "peak"), ("wall.left", "disappear")} <= near_exit, near_exit
