@@ -1,10 +1,11 @@
 """Path following on the wheels: pure pursuit with speed limits for turns and stops.
 
-The follower steers towards a point one lookahead distance further along the path,
-turns on the spot when that point is far off the heading, slows for sharp corners and
-for the final stop (so the robot stops on its goal instead of overshooting), and limits
-acceleration like a real motor controller would. It knows nothing of MuJoCo: it maps a
-pose and a path to the body velocity ``(v, omega)`` the wheels should produce.
+The follower steers towards a point one lookahead distance further along the path. At a
+sharp corner (more than :data:`SHARP_TURN`) it stops on the corner and turns on the spot,
+as a careful teacher would, instead of cutting across; gentler bends are driven through,
+slower the sharper they are. It brakes on the distance left so the robot stops on its
+goal, and limits acceleration like a motor controller. It knows nothing of MuJoCo: it
+maps a pose and a path to the body velocity ``(v, omega)`` the wheels should produce.
 """
 
 from __future__ import annotations
@@ -17,6 +18,11 @@ import numpy as np
 from sim.robot import MAX_SPEED
 
 XY = tuple[float, float]
+
+#: Corners turning more than this are stopped at and turned on the spot, radians.
+SHARP_TURN = math.radians(45)
+#: A target further off the heading than this is turned to on the spot, radians.
+TURN_ON_SPOT = math.radians(50)
 
 
 def wrap(angle: float) -> float:
@@ -50,11 +56,16 @@ class Route:
         self._recompute()
 
     def _recompute(self) -> None:
-        p = np.asarray(self.points, dtype=float).reshape(-1, 2)
+        kept = [self.points[0]]
+        for p in self.points[1:]:  # zero-length segments have no direction
+            if math.hypot(p[0] - kept[-1][0], p[1] - kept[-1][1]) > 1e-6:
+                kept.append(p)
+        self.points = kept
+        p = np.asarray(kept, dtype=float).reshape(-1, 2)
         seg = np.hypot(*np.diff(p, axis=0).T) if len(p) > 1 else np.zeros(0)
         self._xy = p
         self.s = np.concatenate([[0.0], np.cumsum(seg)])
-        self.corner_speed = self._corner_speeds()
+        self.corner_speed, self.stops = self._corners()
 
     @property
     def length(self) -> float:
@@ -67,25 +78,35 @@ class Route:
         self._recompute()
         return self.length
 
-    def _corner_speeds(self) -> np.ndarray:
-        """Speed allowed at each vertex: slow for sharp turns, stop at the end."""
+    def _corners(self) -> tuple[np.ndarray, np.ndarray]:
+        """Speed allowed at each vertex, and the arc lengths where the robot must stop."""
         p, n = self._xy, len(self._xy)
         speeds = np.full(n, np.inf)
+        stops = []
         for i in range(1, n - 1):
             a = math.atan2(p[i, 1] - p[i - 1, 1], p[i, 0] - p[i - 1, 0])
             b = math.atan2(p[i + 1, 1] - p[i, 1], p[i + 1, 0] - p[i, 0])
             turn = abs(wrap(b - a))
-            speeds[i] = max(0.08, math.cos(min(turn, math.pi / 2)) * 1.2 - 0.1)
+            if turn > SHARP_TURN:
+                speeds[i] = 0.0
+                stops.append(self.s[i])
+            else:  # 0.6 m/s straight on, 0.29 at a 20 degree bend, 0.1 from 38 degrees
+                speeds[i] = max(0.1, 0.6 - 0.9 * turn)
         speeds[-1] = 0.0
-        return speeds
+        stops.append(self.s[-1])
+        return speeds, np.asarray(stops)
+
+    def next_stop(self, s: float) -> float:
+        """Arc length of the first stop (sharp corner or the end) after ``s``."""
+        later = self.stops[self.stops > s + 1e-9]
+        return float(later[0]) if len(later) else self.length
 
     def point_at(self, s: float) -> XY:
         """The point at arc length ``s`` (clamped to the ends)."""
-        s = min(max(s, 0.0), self.length)
-        i = int(np.searchsorted(self.s, s, side="right") - 1)
-        i = min(i, len(self.s) - 2) if len(self.s) > 1 else 0
         if len(self.s) == 1:
             return (float(self._xy[0, 0]), float(self._xy[0, 1]))
+        s = min(max(s, 0.0), self.length)
+        i = min(int(np.searchsorted(self.s, s, side="right") - 1), len(self.s) - 2)
         seg = self.s[i + 1] - self.s[i]
         f = 0.0 if seg <= 0 else (s - self.s[i]) / seg
         a, b = self._xy[i], self._xy[i + 1]
@@ -103,8 +124,7 @@ class Route:
             ab = b - a
             denom = float(ab @ ab)
             f = 0.0 if denom == 0 else float(np.clip((np.asarray(p) - a) @ ab / denom, 0, 1))
-            s = s0 + f * (s1 - s0)
-            s = min(max(s, s_from), s_from + window)
+            s = min(max(s0 + f * (s1 - s0), s_from), s_from + window)
             q = self.point_at(s)
             d = math.hypot(q[0] - p[0], q[1] - p[1])
             if d < best_d:
@@ -155,43 +175,52 @@ class PurePursuit:
 
     def command(
         self, pose: tuple[float, float, float], route: Route, s: float, dt: float
-    ) -> tuple[float, float, bool]:
-        """``(v, omega, arrived)`` for the robot at ``pose``, ``s`` metres along ``route``."""
+    ) -> tuple[float, float, float, bool]:
+        """``(v, omega, s, arrived)`` for the robot at ``pose``, ``s`` metres along ``route``.
+
+        The returned ``s`` has moved past a stop corner the robot has reached.
+        """
         lim = self.limits
         x, y, theta = pose
         wanted = -1.0 if route.reverse else 1.0
         if self.speed < 1e-3:
             self.direction = wanted
         elif wanted != self.direction:  # change of direction: brake straight first
-            return (*self._limit(0.0, 0.0, dt), False)
+            return (*self._limit(0.0, 0.0, dt), s, False)
         # Reversing is pure pursuit for a robot facing backwards; omega keeps its sign.
         heading = wrap(theta + math.pi) if self.direction < 0 else theta
-        end = route.point_at(route.length)
-        to_end = math.hypot(end[0] - x, end[1] - y)
-        remaining = route.length - s
-        if to_end < self.goal_tolerance and remaining < 0.2:
-            return (*self._limit(0.0, 0.0, dt), True)
-        # Overshot by a little after driving the route (the goal is now just behind):
-        # stop rather than turn back.
-        behind = abs(wrap(math.atan2(end[1] - y, end[0] - x) - heading)) > math.pi / 2
-        if behind and s > 0.0 and remaining < 0.2 and to_end < 0.1:
-            return (*self._limit(0.0, 0.0, dt), True)
+        while True:
+            stop = route.next_stop(s)
+            sx, sy = route.point_at(stop)
+            to_stop = math.hypot(sx - x, sy - y)
+            # Reached, or passed by a little after driving up to it (now just behind):
+            # either way it is done; do not turn back for a few centimetres.
+            behind = abs(wrap(math.atan2(sy - y, sx - x) - heading)) > math.pi / 2
+            near = stop - s < 0.2 and (
+                to_stop < self.goal_tolerance or (behind and s > 0.0 and to_stop < 0.1)
+            )
+            if not near:
+                break
+            if stop >= route.length - 1e-9:
+                return (*self._limit(0.0, 0.0, dt), route.length, True)
+            if self.speed > 0.05:  # a corner stop: come to rest on it first
+                return (*self._limit(0.0, 0.0, dt), s, False)
+            s = stop + 1e-6
         look = min(0.3 + 0.5 * self.speed, 0.9)
-        tx, ty = end if remaining < look else route.point_at(s + look)
+        tx, ty = (sx, sy) if stop - s < look else route.point_at(s + look)
         dist = max(math.hypot(tx - x, ty - y), 1e-6)
         alpha = wrap(math.atan2(ty - y, tx - x) - heading)
-        if abs(alpha) > math.radians(50):
-            # Far off the heading: stop and turn on the spot towards the path.
+        if abs(alpha) > TURN_ON_SPOT:
             w = math.copysign(min(lim.max_omega, 2.5 * abs(alpha)), alpha)
-            return (*self._limit(0.0, w, dt, turning=True), False)
+            return (*self._limit(0.0, w, dt, turning=True), s, False)
         curvature = 2.0 * math.sin(alpha) / dist
         speed = min(lim.cruise, lim.max_speed, route.speed_limit(s, lim.decel * 0.5))
-        # The last stretch is braked on the straight-line distance left, for an exact stop.
-        speed = min(speed, math.sqrt(lim.decel * to_end) + lim.creep)
+        # Braked on the straight-line distance to the stop, so it ends on the point.
+        speed = min(speed, math.sqrt(lim.decel * to_stop) + lim.creep)
         if abs(curvature) > 1e-6:
             speed = min(speed, math.sqrt(lim.lateral_accel / abs(curvature)))
             speed = min(speed, lim.max_omega / abs(curvature))
-        return (*self._limit(speed, speed * curvature, dt), False)
+        return (*self._limit(speed, speed * curvature, dt), s, False)
 
     def _limit(
         self, speed: float, w: float, dt: float, turning: bool = False

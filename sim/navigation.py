@@ -23,7 +23,7 @@ Pose = tuple[float, float, float]
 
 #: A waypoint in the middle of a route counts as reached this close to it, metres.
 PASS_RADIUS = 0.35
-#: A single short waypoint behind the robot is reached by backing up instead of turning.
+#: A short straight leg to a waypoint behind the robot is driven backwards, not turned for.
 REVERSE_MAX = 1.0
 #: The robot counts as blocked when it has not moved this far in STALL_TIME seconds.
 STALL_DISTANCE, STALL_TIME = 0.05, 3.0
@@ -153,7 +153,7 @@ class Navigator:
             return v, w
         route = self.route
         self._s = route.project(pose[:2], self._s, window=1.0)
-        v, w, arrived = self.follower.command(pose, route, self._s, dt)
+        v, w, self._s, arrived = self.follower.command(pose, route, self._s, dt)
         # Intermediate waypoints are passed, not stopped at.
         while self._route_tasks > 1 and route.markers:
             goal = self.queue[0].goal  # type: ignore[union-attr]
@@ -187,17 +187,18 @@ class Navigator:
         except CommandRejected:
             first = [here, *tasks[0].path[1:]]
         route = Route(first)
+        goal = tasks[0].goal
+        bearing = wrap(math.atan2(goal[1] - here[1], goal[0] - here[0]) - pose[2])
+        # Backing off (say from a box just put down) rather than turning on the spot next
+        # to it: the robot reverses to that one waypoint, stops, then drives on forwards.
+        route.reverse = (
+            len(first) == 2 and route.length <= REVERSE_MAX and abs(bearing) > math.radians(120)
+        )
+        if route.reverse:
+            tasks = tasks[:1]
         route.markers.append(route.length)
         for task in tasks[1:]:
             route.markers.append(route.extend(task.path))
-        goal = tasks[0].goal
-        bearing = wrap(math.atan2(goal[1] - here[1], goal[0] - here[0]) - pose[2])
-        route.reverse = (
-            len(tasks) == 1
-            and len(first) == 2
-            and route.length <= REVERSE_MAX
-            and abs(bearing) > math.radians(120)
-        )
         self.route, self._route_tasks, self._s = route, len(tasks), 0.0
         self._stall_pose, self._stall_time = pose, t
 

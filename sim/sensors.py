@@ -105,7 +105,7 @@ class Camera:
     def detections(
         self, pose: tuple[float, float, float], exclude: str | None = None
     ) -> list[Detection]:
-        """Boxes seen from the robot at ``pose``; ``exclude`` (the held box) is never reported.
+        """Boxes seen from the robot at ``pose``; ``exclude`` (the held box) is not reported.
 
         Bearing (robot frame, radians) and distance (metres, horizontal) are measured from
         the robot's pose; the field of view and the occlusion rays from the camera.
@@ -113,6 +113,8 @@ class Camera:
         d = self.data
         cam = d.site_xpos[self.site]
         cam_heading = pose[2]
+        # The held box hangs right under the camera: it neither counts nor hides anything.
+        skip = next((body for oid, _, body, _ in self._boxes if oid == exclude), -1)
         out: list[Detection] = []
         for object_id, color, body, geom in self._boxes:
             if object_id == exclude:
@@ -125,14 +127,14 @@ class Camera:
             view = (view + math.pi) % (2 * math.pi) - math.pi
             if abs(view) > self.fov / 2:
                 continue
-            if not self._visible(cam, np.array([bx, by, bz]), geom):
+            if not self._visible(cam, np.array([bx, by, bz]), geom, skip):
                 continue
             bearing = math.atan2(by - pose[1], bx - pose[0]) - pose[2]
             bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
             out.append(Detection(object_id, color, bearing, distance))
         return out
 
-    def _visible(self, cam: np.ndarray, center: np.ndarray, geom: int) -> bool:
+    def _visible(self, cam: np.ndarray, center: np.ndarray, geom: int, skip: int) -> bool:
         """True when a ray from the camera to the box centre or one of its sides hits it first."""
         size = float(self.model.geom_size[geom][0])
         los = center - cam
@@ -145,8 +147,9 @@ class Camera:
             if length <= 0:
                 return True
             # mj_ray returns the distance in units of |vec|: normalise to read metres.
+            # bodyexclude=skip lets the ray pass through the held box.
             dist = mujoco.mj_ray(
-                self.model, self.data, cam, vec / length, WORLD_GROUPS, 1, -1, self._geomid
+                self.model, self.data, cam, vec / length, WORLD_GROUPS, 1, skip, self._geomid
             )
             if self._geomid[0] == geom and 0 <= dist <= length + size:
                 return True

@@ -85,6 +85,21 @@ def test_queued_gripper_action_runs_after_the_waypoints_before_it() -> None:
     assert math.hypot(state.pose.x - 5.0, state.pose.y - 3.0) < 0.05
 
 
+def test_a_short_leg_behind_is_driven_backwards_then_the_route_goes_on(sim: Simulation) -> None:
+    sim.command(append((3.0, 1.8)))
+    assert sim.run_until_idle(30.0)
+    sim.command(append((2.4, 1.8), (3.5, 2.0)))  # back off 0.6 m, then forwards again
+    headings, speeds = [], []
+    while sim.state("r1").tasks_done < 2:
+        sim.step()
+        headings.append(sim.pose_tuple()[2])
+        speeds.append(sim.velocity()[0])
+    assert abs(sim.pose().x - 2.4) < 0.06 and abs(sim.pose().y - 1.8) < 0.06
+    assert min(speeds) < -0.2 and max(abs(h) for h in headings) < 0.05  # reversed, no turn
+    assert sim.run_until_idle(30.0)
+    assert abs(sim.pose().x - 3.5) < 0.05  # and the next waypoint is driven as usual
+
+
 def test_an_immediate_gripper_action_runs_while_driving(sim: Simulation) -> None:
     sim.command(append((4.0, 1.8)))
     sim.advance(1.0)

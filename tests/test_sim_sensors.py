@@ -45,8 +45,9 @@ def test_an_occluded_box_is_not_seen() -> None:
     assert "blue-2" in seen(Simulation(aside))
 
 
-def test_the_held_box_is_not_reported() -> None:
-    world = load("pick-and-place")
+def test_the_held_box_is_not_reported_and_hides_nothing() -> None:
+    # blue-2 stands 0.6 m behind red-1: the raised box would block the view of it.
+    world = load("pick-and-place", blue_2=(1.4, 2.4))
     sim = Simulation(world)
     box = world.places["red-1"]
     pre = (box.x + 1.0, box.y)
@@ -57,7 +58,9 @@ def test_the_held_box_is_not_reported() -> None:
     )
     assert sim.run_until_idle(30.0)
     assert "red-1" in seen(sim)  # between the open paddles, still in view
+    assert "blue-2" in seen(sim)  # seen over red-1 on the floor
     sim.command(GripperCommand(action="close"))
+    sim.command(GripperCommand(action="lift"))
     assert sim.run_until_idle(5.0)
     assert sim.state("r1").gripper.holding == "red-1"
-    assert "red-1" not in seen(sim)
+    assert set(seen(sim)) == {"blue-2"}  # the camera looks over the box it carries
