@@ -57,9 +57,9 @@ class Route:
 
     def _recompute(self) -> None:
         kept = [self.points[0]]
-        for p in self.points[1:]:  # zero-length segments have no direction
-            if math.hypot(p[0] - kept[-1][0], p[1] - kept[-1][1]) > 1e-6:
-                kept.append(p)
+        for q in self.points[1:]:  # zero-length segments have no direction
+            if math.hypot(q[0] - kept[-1][0], q[1] - kept[-1][1]) > 1e-6:
+                kept.append(q)
         self.points = kept
         p = np.asarray(kept, dtype=float).reshape(-1, 2)
         seg = np.hypot(*np.diff(p, axis=0).T) if len(p) > 1 else np.zeros(0)
