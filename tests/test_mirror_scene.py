@@ -203,7 +203,7 @@ def test_scan_and_detections_are_drawn_in_the_world_frame(recorded: Recorded) ->
         Scan(robot="r1", t=9.0, angle_min=0.0, angle_increment=0.1, range_max=5.0, ranges=[1.0]),
     )  # no pose near t = 9: not drawn
     rec = close()
-    assert len(rec["/r1/scan"]) == 1
+    assert len([row for row in rec["/r1/scan"] if row.t is not None]) == 1
     assert latest(rec["/r1/scan"], "Points2D:positions") == [
         pytest.approx([1.0, 3.0], abs=1e-6),  # beam 0: along the heading, 2 m
         pytest.approx([1.0, 0.0], abs=1e-6),  # beam 2: behind the robot, 1 m
@@ -247,7 +247,7 @@ def test_plan_waypoints_gripper_and_summary(recorded: Recorded) -> None:
     assert latest(rec["/r1/plan"], "LineStrips2D:strips", at=0.0) == [[[1.0, 0.0], [2.0, 1.0]]]
     assert latest(rec["/r1/plan"], "LineStrips2D:strips") == []
     assert latest(rec["/r1/waypoints"], "Points2D:labels", at=0.0) == ["1"]
-    assert [v for _, v in series(rec["/r1/gripper/open"])] == [1.0, 0.0]
+    assert series(rec["/r1/gripper/open"]) == [(0.0, 1.0), (0.5, 0.0)]
     assert latest(rec["/r1/gripper/state"], "TextLog:text") == [
         "gripper closed, lowered, holding red-1"
     ]
@@ -285,7 +285,7 @@ def test_a_robot_restart_starts_a_new_path(recorded: Recorded) -> None:
     mirror.handle("r1", state(0.0, 10.0))  # sim time went back: the robot restarted
     mirror.handle("r1", state(1.0, 11.0))
     rec = close()
-    strips = [r.get("LineStrips2D:strips")[0] for r in rec["/r1/path"]]
+    strips = [r.get("LineStrips2D:strips")[0] for r in rec["/r1/path"] if r.t is not None]
     assert [[4.0, 0.0], [10.0, 0.0]] not in strips
     assert [[10.0, 0.0], [11.0, 0.0]] in strips
 

@@ -43,13 +43,17 @@ def test_the_mirror_records_the_boundaries_the_real_segmenter_publishes(
     collector = Collector(watcher)
     rrd = tmp_path / "segmented.rrd"
     try:
-        mirror = start_mirror(
-            mirror_peer, MirrorConfig(robot="r1", outputs=OutputConfig(save=rrd), map_retry=0.1)
-        )
-        wait_until(lambda: mirror_alive(bus, "r1"), what="the mirror")
-        wait_until(robot.matched, what="the mirror's subscribers")
-        wait_until(lambda: mirror.drew("r1", maps=1), what="the map")
         with segmenter_running(segmenter_peer, SegmenterConfig(robot="r1")):
+            # The segmenter subscribes to frames last: once a publisher there sees a
+            # subscriber (the mirror is not up yet), all its subscriptions are known here.
+            wait_until(lambda: robot.plain["features"].matching_status, what="the segmenter")
+            mirror = start_mirror(
+                mirror_peer,
+                MirrorConfig(robot="r1", outputs=OutputConfig(save=rrd), map_retry=0.1),
+            )
+            wait_until(lambda: mirror_alive(bus, "r1"), what="the mirror")
+            wait_until(robot.matched, what="the mirror's subscribers")
+            wait_until(lambda: mirror.drew("r1", maps=1), what="the map")
             features.specs(synthetic.specs, synthetic.rate, "demo-1")
             features.start("demo-1", synthetic.specs, synthetic.rate, frames[0].t)
             for frame in frames:
@@ -57,6 +61,14 @@ def test_the_mirror_records_the_boundaries_the_real_segmenter_publishes(
                 features.frame(frame)
             features.end("demo-1", frames[-1].t, len(frames))
             summary = collector.wait_summary("demo-1")
+            # The summary can overtake the last boundaries (each key has its own thread).
+            wait_until(
+                lambda: (
+                    len({b.index for b in collector.boundary_list("demo-1")})
+                    >= len(summary.boundaries)
+                ),
+                what="every boundary at the collector",
+            )
             published = sorted(
                 {b.index: b for b in collector.boundary_list("demo-1")}.values(),
                 key=lambda b: b.index,
@@ -73,8 +85,7 @@ def test_the_mirror_records_the_boundaries_the_real_segmenter_publishes(
         collector.close()
         robot.close()
 
-    assert published == expected
-    assert len(summary.boundaries) == len(published)
+    assert published == expected == summary.boundaries
     rec = read_rrd(rrd)
     squares = rec["/r1/boundaries"]
     assert latest(squares, "Boxes2D:labels") == [str(b.index) for b in published]

@@ -358,7 +358,7 @@ def test_mirror_records_map_features_candidates_and_boundaries(
         pytest.approx([5.0, 1.0]),
         pytest.approx([3.0 + 3.0 * 0.5403023, 1.0 + 3.0 * 0.8414710], abs=1e-5),
     ]
-    assert series(rec["/r1/gripper/open"])[-1] == (pytest.approx(6.0), 0.0)
+    assert series(rec["/r1/gripper/open"]) == [(0.0, 1.0), (pytest.approx(2.9), 1.0), (3.0, 0.0)]
 
 
 def boundary(robot: str, index: int, t: float, demo: str = "d1") -> Boundary:

@@ -87,20 +87,31 @@ def bounds(world: WorldMap) -> rr.LineStrips2D:
     return rr.LineStrips2D([[*corners, corners[0]]], radii=0.01, colors=BOUNDS_COLOR)
 
 
-def robot(pose: Pose2D, label: str) -> rr.Arrows2D:
-    """The robot as an arrow from its position along its heading."""
-    return rr.Arrows2D(
-        origins=[[pose.x, pose.y]],
-        vectors=[[ROBOT_ARROW * math.cos(pose.theta), ROBOT_ARROW * math.sin(pose.theta)]],
-        colors=ROBOT_COLOR,
-        labels=[label],
-        radii=0.04,
+def robot_style(label: str) -> rr.Arrows2D:
+    """The robot arrow's color, width and label, logged once (static) for every pose."""
+    return rr.Arrows2D.from_fields(colors=ROBOT_COLOR, labels=[label], radii=0.04)
+
+
+def robot(pose: Pose2D) -> rr.Arrows2D:
+    """The robot as an arrow from its position along its heading (style: robot_style)."""
+    # Only the changing fields, as float32 arrays: this runs for every state (20 Hz).
+    return rr.Arrows2D.from_fields(
+        origins=np.array([[pose.x, pose.y]], dtype=np.float32),
+        vectors=np.array(
+            [[ROBOT_ARROW * math.cos(pose.theta), ROBOT_ARROW * math.sin(pose.theta)]],
+            dtype=np.float32,
+        ),
     )
 
 
+def path_style() -> rr.LineStrips2D:
+    """The driven path's color and width, logged once (static)."""
+    return rr.LineStrips2D.from_fields(radii=0.02, colors=PATH_COLOR)
+
+
 def path_segment(start: tuple[float, float], end: tuple[float, float]) -> rr.LineStrips2D:
-    """One piece of the driven path."""
-    return rr.LineStrips2D([[list(start), list(end)]], radii=0.02, colors=PATH_COLOR)
+    """One piece of the driven path (style: path_style)."""
+    return rr.LineStrips2D.from_fields(strips=[np.array([start, end], dtype=np.float32)])
 
 
 def plan(points: Sequence[Point]) -> rr.LineStrips2D:
@@ -119,6 +130,11 @@ def waypoints(points: Sequence[Point]) -> rr.Points2D:
     )
 
 
+def scan_style() -> rr.Points2D:
+    """The laser hits' color and size, logged once (static)."""
+    return rr.Points2D.from_fields(colors=SCAN_COLOR, radii=0.025)
+
+
 def scan_points(scan: Scan, pose: Pose2D) -> rr.Points2D:
     """Laser hits in the world frame; beams that hit nothing (``range_max``) are left out."""
     ranges = np.asarray(scan.ranges, dtype=np.float64)
@@ -126,7 +142,7 @@ def scan_points(scan: Scan, pose: Pose2D) -> rr.Points2D:
     hit = ranges < scan.range_max
     xs = pose.x + ranges[hit] * np.cos(angles[hit])
     ys = pose.y + ranges[hit] * np.sin(angles[hit])
-    return rr.Points2D(np.column_stack((xs, ys)), colors=SCAN_COLOR, radii=0.025)
+    return rr.Points2D.from_fields(positions=np.column_stack((xs, ys)).astype(np.float32))
 
 
 def detections(seen: Sequence[Detection], pose: Pose2D) -> rr.Points2D:

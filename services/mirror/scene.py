@@ -43,8 +43,9 @@ VALUE_GAP = 1.0
 POSE_GAP = 1.0
 #: How far (s) the pose used for a scan or detections may be from their time.
 SENSOR_POSE_GAP = 0.1
-#: The path gets a new segment once the robot moved this far (m).
-PATH_STEP = 0.01
+#: The path gets a new segment once the robot moved this far (m): fine enough to see,
+#: and a log call per state at walking speed would cost more than the rest of the tick.
+PATH_STEP = 0.05
 
 
 @dataclass(frozen=True)
@@ -74,6 +75,10 @@ class RobotScene:
         self.features: dict[str, FeatureSpec | None] = {}
         self.layout_changed = True
         self.world: str | None = None
+        # Styles that do not change: logged once, so each sample logs only its geometry.
+        self.rec.log(self.paths.robot_pose, drawing.robot_style(robot), static=True)
+        self.rec.log(self.paths.path, drawing.path_style(), static=True)
+        self.rec.log(self.paths.scan, drawing.scan_style(), static=True)
         self._poses = PoseHistory()
         self._series: dict[str, SeriesHistory] = {}
         self._last_frame_t: float | None = None
@@ -84,6 +89,8 @@ class RobotScene:
         self._path_end: tuple[float, float] | None = None
         self._plan: tuple[object, ...] | None = None
         self._gripper: GripperState | None = None
+        self._gripper_t: float | None = None  # time of the last state (the step's corner)
+        self._gripper_since: float | None = None  # time the gripper took its last state
         self._demos_started: set[str] = set()
         self._frames: dict[str | None, int] = {}
         self._boundaries: dict[str, dict[int, _BoundaryMark]] = {}
@@ -171,7 +178,7 @@ class RobotScene:
         self._last_t = t
         self._poses.add(t, pose.x, pose.y, pose.theta)
         self._at(t)
-        self.rec.log(self.paths.robot_pose, drawing.robot(pose, self.robot))
+        self.rec.log(self.paths.robot_pose, drawing.robot(pose))
         here = (pose.x, pose.y)
         if self._path_end is None:
             self._path_end = here
@@ -183,17 +190,27 @@ class RobotScene:
             self._plan = plan
             self.rec.log(self.paths.plan, drawing.plan(state.path))
             self.rec.log(self.paths.waypoints, drawing.waypoints(state.waypoints))
-        g = state.gripper
+        if state.gripper != self._gripper:
+            self._draw_gripper(t, state.gripper)
+        self._gripper_t = t
+        self._place_pending(final=False)
+
+    def _draw_gripper(self, t: float, g: GripperState) -> None:
+        """Steps of the gripper series (the old value held until now), and a text line."""
+        last = self._gripper
+        held = self._gripper_t
+        if last is not None and held is not None and (self._gripper_since or 0.0) < held < t:
+            self._at(held)
+            self.rec.log(self.paths.gripper_open, rr.Scalars(1.0 if last.open else 0.0))
+            self.rec.log(self.paths.gripper_raised, rr.Scalars(1.0 if last.raised else 0.0))
+        self._at(t)
         self.rec.log(self.paths.gripper_open, rr.Scalars(1.0 if g.open else 0.0))
         self.rec.log(self.paths.gripper_raised, rr.Scalars(1.0 if g.raised else 0.0))
-        if g != self._gripper:
-            self._gripper = g
-            text = (
-                f"gripper {'open' if g.open else 'closed'}, {'raised' if g.raised else 'lowered'}"
-                + (f", holding {g.holding}" if g.holding else "")
-            )
-            self.rec.log(self.paths.gripper_state, rr.TextLog(text, level="DEBUG"))
-        self._place_pending(final=False)
+        text = f"gripper {'open' if g.open else 'closed'}, {'raised' if g.raised else 'lowered'}"
+        if g.holding:
+            text += f", holding {g.holding}"
+        self.rec.log(self.paths.gripper_state, rr.TextLog(text, level="DEBUG"))
+        self._gripper, self._gripper_since = g, t
 
     def _pose_near(self, t: float) -> Pose2D | None:
         near = self._poses.nearest(t, SENSOR_POSE_GAP)
