@@ -196,6 +196,7 @@ def test_sensor_messages_share_the_tick_time_in_order(robot: Any) -> None:
 def test_max_speed_holds_back_for_a_live_feature_service(robot: Any) -> None:
     client, start = robot
     states = Recorder(client, keys.state_key("r1"), RobotState)
+    scans = Recorder(client, keys.scan_key("r1"), Scan)
     # The feature service's side of the contract: its liveliness token and its frames.
     token = client.liveliness().declare_token(keys.alive_key("r1", "features"))
     frames = client.declare_publisher(keys.features_key("r1"), encoding=JSON)
@@ -205,6 +206,9 @@ def test_max_speed_holds_back_for_a_live_feature_service(robot: Any) -> None:
         held = states.wait_for(lambda s: s.nav == "driving" and s.t >= 0.3)
         time.sleep(0.3)  # give it the chance to run ahead (it must not)
         assert max(s.t for s in states.snapshot()) <= 0.3 + 1e-9, held
+        # Held back with no frame coming, it re-sends its last tick (a feature service
+        # whose subscriber missed it gets another chance).
+        scans.wait_for(lambda s: sum(x.t == 0.3 for x in scans.snapshot()) >= 2, timeout=5.0)
         for t in (0.5, 1.0):
             frames.put(encode(FeatureFrame(robot="r1", t=t, seq=0, values={})))
             limit = t + 0.3

@@ -67,6 +67,7 @@ class Bus:
         self.frame_t: float | None = None  # sim time of the newest feature frame
         self.features_alive: set[str] = set()
         self.features_joined = False  # a feature service appeared since last looked
+        self.last_tick: list[tuple[zenoh.Publisher, Any]] = []  # the last 10 Hz messages
         congestion = zenoh.CongestionControl.BLOCK if blocking else zenoh.CongestionControl.DROP
         self._declared: list[Any] = []
 

@@ -33,6 +33,9 @@ STATE_EVERY = round(0.05 / CONTROL_PERIOD)
 SCAN_EVERY = round(0.1 / CONTROL_PERIOD)
 #: While idle in max-speed, the last state is repeated this often (wall s) for late joiners.
 IDLE_STATE_PERIOD = 1.0
+#: While held back for feature frames, the last tick is re-sent this often (wall s): a
+#: feature service whose subscribers were not matched yet when it went out gets it again.
+NUDGE_PERIOD = 0.5
 
 
 def run(session: zenoh.Session, config: RobotConfig, stop: threading.Event) -> None:
@@ -73,7 +76,7 @@ def _run_real_time(sim: Simulation, bus: Bus, config: RobotConfig, stop: threadi
 
 
 def _run_max_speed(sim: Simulation, bus: Bus, config: RobotConfig, stop: threading.Event) -> None:
-    last_state = time.monotonic()
+    last_state = last_nudge = time.monotonic()
     while not stop.is_set():
         if _answer(sim, bus, config.robot):
             # A burst of commands (a scripted teacher) lands at one sim instant.
@@ -90,11 +93,19 @@ def _run_max_speed(sim: Simulation, bus: Bus, config: RobotConfig, stop: threadi
         held_back = bool(bus.features_alive) and sim.t >= (bus.frame_t or 0.0) + config.lead
         if sim.busy and not held_back:
             _step(sim, bus, config.robot)
-            last_state = time.monotonic()
+            last_state = last_nudge = time.monotonic()
             continue
-        if not sim.busy and time.monotonic() - last_state > IDLE_STATE_PERIOD:
+        now = time.monotonic()
+        if held_back and now - last_nudge > NUDGE_PERIOD and bus.last_tick:
+            log.debug(
+                "no feature frame after %.2f s: re-sending the tick at %.2f s", bus.frame_t, sim.t
+            )
+            for publisher, message in bus.last_tick:
+                bus.publish(publisher, message)
+            last_nudge = now
+        if not sim.busy and now - last_state > IDLE_STATE_PERIOD:
             bus.publish(bus.state, sim.state(config.robot))
-            last_state = time.monotonic()
+            last_state = now
         bus.wake.wait(0.1)
         bus.wake.clear()
 
@@ -107,10 +118,13 @@ def _step(sim: Simulation, bus: Bus, robot: str) -> None:
 
 def _publish_tick(sim: Simulation, bus: Bus, robot: str) -> None:
     """State at every 20 Hz tick; on 10 Hz ticks also detections, then scan (same t)."""
-    bus.publish(bus.state, sim.state(robot))
+    state = sim.state(robot)
+    bus.publish(bus.state, state)
     if sim.ticks % SCAN_EVERY == 0:
-        bus.publish(bus.detections, sim.detections_message(robot))
-        bus.publish(bus.scan, sim.scan_message(robot))
+        detections, scan = sim.detections_message(robot), sim.scan_message(robot)
+        bus.publish(bus.detections, detections)
+        bus.publish(bus.scan, scan)
+        bus.last_tick = [(bus.state, state), (bus.detections, detections), (bus.scan, scan)]
 
 
 def _answer(sim: Simulation, bus: Bus, robot: str) -> bool:
