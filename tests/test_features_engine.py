@@ -13,6 +13,8 @@ from protocol.messages import (
     DemoCommand,
     DemoEnded,
     DemoStarted,
+    Detection,
+    Detections,
     FeatureFrame,
     FeaturesCommand,
     FeatureSpecs,
@@ -64,10 +66,20 @@ def frames(outputs: list[Output]) -> list[FeatureFrame]:
     return [o for o in outputs if isinstance(o, FeatureFrame)]
 
 
+def detections(t: float, *seen: tuple[str, float]) -> Detections:
+    objects = [
+        Detection(object_id=i, color=i.split("-")[0], bearing=0.0, distance=d) for i, d in seen
+    ]
+    return Detections(robot="r1", t=t, objects=objects)
+
+
 def tick(engine: FeatureEngine, t: float, **kw: float) -> list[Output]:
-    """One robot tick in the robot's order: state, then the scan (no detections: none seen)."""
-    engine.on_state(state(t))
-    return engine.on_scan(scan(t, **kw))
+    """One robot tick in the robot's order: state, detections (nothing seen), scan."""
+    return (
+        engine.on_state(state(t))
+        + engine.on_detections(detections(t))
+        + engine.on_scan(scan(t, **kw))
+    )
 
 
 @pytest.fixture
@@ -88,6 +100,7 @@ def test_before_the_map_there_are_no_frames_and_commands_wait(tmp_path: Path) ->
         assert not outcome.reply.accepted
         assert "waiting for the robot's map" in outcome.reply.reason
     e.on_state(state(0.1))
+    e.on_detections(detections(0.1))
     specs, frame = e.set_map(WORLD)
     assert isinstance(specs, FeatureSpecs)
     # The scan that came before the map makes the first frame (a max-speed robot may be
@@ -131,10 +144,16 @@ def test_stale_state_reads_null_in_frames(tmp_path: Path) -> None:
     e = FeatureEngine(robot="r1", rate=10.0, log_dir=tmp_path, select=("gripper.holding",))
     e.set_map(WORLD)
     e.on_state(state(0.1, holding="red-1"))
+    e.on_detections(detections(0.1))
     assert frames(e.on_scan(scan(0.1)))[0].values == {"gripper.holding": 1.0}
-    # The state stops coming (a stalled robot process) while scans go on: not 1.0 again.
-    values = [frames(e.on_scan(scan(t)))[0].values["gripper.holding"] for t in (0.2, 0.3, 0.4)]
-    assert values == [1.0, None, None]
+    # The state stops coming while detections and scans go on: after waiting for it
+    # (max_wait wall seconds) the frame is built, and 1.0 is not presented as fresh.
+    values = []
+    for i, t in enumerate((0.2, 0.3, 0.4)):
+        e.on_detections(detections(t), now=i)
+        assert e.on_scan(scan(t), now=i) == []  # waiting for the state of t
+        values += [f.values["gripper.holding"] for f in frames(e.poll(now=i + 0.3))]
+    assert values == [1.0, None, None]  # 0.1 s old is fresh, 0.2 s is stale
 
 
 def test_demonstration_lifecycle_and_log_round_trip(engine: FeatureEngine) -> None:
@@ -219,7 +238,32 @@ def test_a_state_heard_before_any_scan_fixes_the_first_tick(engine: FeatureEngin
     engine.on_state(state(0.0))
     (announced,) = engine.command_demo(DemoCommand(action="start")).outputs[1:]
     assert isinstance(announced, DemoStarted) and announced.t == 0.0
+    engine.on_detections(detections(0.0))
     assert frames(engine.on_scan(scan(0.0)))[0].demo == "demo-1"
+
+
+def test_each_frame_pairs_messages_of_its_own_tick_in_any_arrival_order(
+    tmp_path: Path,
+) -> None:
+    # Zenoh keeps each key in order but not the order between keys: detections of the
+    # next tick may come before this tick's scan, or after it.
+    e = FeatureEngine(robot="r1", rate=10.0, log_dir=tmp_path, select=("object.red.1",))
+    e.set_map(WORLD)
+    out: list[Output] = []
+    out += e.on_state(state(0.1)) + e.on_detections(detections(0.1, ("red-1", 3.0)))
+    out += e.on_state(state(0.2)) + e.on_detections(detections(0.2, ("red-1", 2.9)))
+    out += e.on_scan(scan(0.1))  # 0.2's detections are already in: 0.1 still gets its own
+    out += e.on_scan(scan(0.2)) + e.on_scan(scan(0.3))
+    assert [f.t for f in frames(out)] == pytest.approx([0.1, 0.2])  # 0.3 waits
+    out += e.on_state(state(0.3)) + e.on_detections(detections(0.3))
+    made = frames(out)
+    assert [f.values["object.red.1"] for f in made] == [3.0, 2.9, None]
+    # A tick whose detections can no longer come (0.5's are in, 0.4's never were)
+    # is built at once from the newest earlier ones, not left waiting.
+    e.on_state(state(0.4))
+    assert e.on_scan(scan(0.4)) == []
+    late = frames(e.on_state(state(0.5)) + e.on_detections(detections(0.5, ("red-1", 2.5))))
+    assert [(f.t, f.values["object.red.1"]) for f in late] == [(pytest.approx(0.4), None)]
 
 
 def test_robot_clock_going_back_ends_the_recording(engine: FeatureEngine) -> None:

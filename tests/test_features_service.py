@@ -27,6 +27,7 @@ from protocol.messages import (
     DemoEnded,
     DemoEvent,
     DemoStarted,
+    Detections,
     FeatureFrame,
     FeaturesCommand,
     FeatureSpecs,
@@ -143,6 +144,7 @@ def test_commands_demo_lifecycle_frames_and_history(
     demo_events = Listener(client, keys.demo_key("r1"), DemoEvent)
     live = Listener(client, keys.features_key("r1"), FeatureFrame)
     state_pub = client.declare_publisher(keys.state_key("r1"), encoding=JSON)
+    detections_pub = client.declare_publisher(keys.detections_key("r1"), encoding=JSON)
     scan_pub = client.declare_publisher(keys.scan_key("r1"), encoding=JSON)
     try:
         announced = wait_for(specs.snapshot, what="the feature specs")
@@ -155,6 +157,7 @@ def test_commands_demo_lifecycle_frames_and_history(
             for _ in range(n):
                 t = round(t + 0.1, 6)
                 state_pub.put(encode(state(t)))
+                detections_pub.put(encode(Detections(robot="r1", t=t)))
                 scan_pub.put(encode(scan(t, right)))
             return t
 
@@ -214,6 +217,7 @@ def test_commands_demo_lifecycle_frames_and_history(
     finally:
         for entity in (
             scan_pub,
+            detections_pub,
             state_pub,
             live.sub,
             demo_events.sub,

@@ -5,9 +5,10 @@ teacher's commands, and returns what to publish: feature frames, the feature-spe
 announcement and the demonstration lifecycle. The service (:mod:`.service`) only moves
 bytes between the bus and this object, so all of the behaviour is testable by hand.
 
-Frames are paced in simulation time: one per tick of ``1/rate`` s, built when the scan
-of that tick arrives (the robot publishes state, detections, then scan, with equal
-``t``). A tick whose scan never came has no frame rather than a made-up one.
+Frames are paced in simulation time: one per tick of ``1/rate`` s, built from the scan,
+state and detections stamped with that tick's time (:mod:`.assembly` pairs them, as
+they may arrive in any order across keys). A tick whose scan never came has no frame
+rather than a made-up one.
 
 A demonstration is announced (``DemoStarted``) when it is accepted, stamped with the
 tick its first frame is due at; only if the robot has not been heard from yet does the
@@ -17,7 +18,6 @@ announcement wait for that first frame.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,15 +36,14 @@ from protocol.messages import (
     Scan,
     WorldMap,
 )
+from services.features.assembly import TICK_SLACK as _TICK_SLACK
+from services.features.assembly import Tick, TickAssembler
 from services.features.recording import DemoIds, Recording
 from services.features.registry import Registry, Snapshot, UnknownFeatureError
 
 log = logging.getLogger("apprentice.features")
 
 Output = FeatureFrame | FeatureSpecs | DemoStarted | DemoEnded
-
-# Slack when comparing a scan's time with a tick: times are sums of float steps.
-_TICK_SLACK = 1e-6
 
 
 @dataclass
@@ -59,7 +58,13 @@ class FeatureEngine:
     """Turns robot messages into feature frames and runs the demonstration lifecycle."""
 
     def __init__(
-        self, *, robot: str, rate: float, log_dir: Path, select: Sequence[str] = ()
+        self,
+        *,
+        robot: str,
+        rate: float,
+        log_dir: Path,
+        select: Sequence[str] = (),
+        max_wait: float = 0.25,
     ) -> None:
         if not 0.0 < rate <= 1000.0:
             raise ApprenticeError(f"feature rate must be in (0, 1000] Hz, got {rate}")
@@ -70,14 +75,13 @@ class FeatureEngine:
         self.selected: tuple[str, ...] = ()
         self._initial = tuple(select)
         self._world: WorldMap | None = None
-        self._state: RobotState | None = None
-        self._detections: Detections | None = None
-        self._next_due: float | None = None
+        self._assembler = TickAssembler(rate=rate, max_wait=max_wait)
+        self._last_scan_t: float | None = None
         self._last_frame_t: float | None = None
         self._seq = 0
         self._ids = DemoIds(self.log_dir, robot)
         self._recording: Recording | None = None
-        self._early_scan: Scan | None = None
+        self._early_tick: Tick | None = None
 
     @property
     def period(self) -> float:
@@ -109,51 +113,63 @@ class FeatureEngine:
             ", ".join(self.selected),
         )
         outputs: list[Output] = [self.specs()]
-        if self._early_scan is not None:
+        if self._early_tick is not None:
             # A --max-speed robot may be holding back for our first frame: make it from
-            # the scan that came before the map rather than wait for one that won't come.
-            outputs += self.on_scan(self._early_scan)
-            self._early_scan = None
+            # the tick that came before the map rather than wait for one that won't come.
+            outputs += self._frame(self._early_tick)
+            self._early_tick = None
         return outputs
 
-    def on_state(self, state: RobotState) -> None:
-        """Keep the newest robot state."""
-        self._state = state
+    def on_state(self, state: RobotState, now: float = 0.0) -> list[Output]:
+        """A robot state arrived (``now``: wall seconds, for the wait on late messages)."""
+        return self._frames(self._assembler.add_state(state, now))
 
-    def on_detections(self, detections: Detections) -> None:
-        """Keep the newest detections."""
-        self._detections = detections
+    def on_detections(self, detections: Detections, now: float = 0.0) -> list[Output]:
+        """Camera detections arrived."""
+        return self._frames(self._assembler.add_detections(detections, now))
 
-    def on_scan(self, scan: Scan) -> list[Output]:
-        """A scan arrived: build this tick's frame if one is due."""
-        if self.registry is None or self._world is None:
-            self._early_scan = scan
-            return []
+    def on_scan(self, scan: Scan, now: float = 0.0) -> list[Output]:
+        """A scan arrived: its tick's frame comes once that tick's state and detections are in."""
         outputs: list[Output] = []
         t = scan.t
-        if self._last_frame_t is not None and t <= self._last_frame_t:
-            if t == self._last_frame_t:
+        if self._last_scan_t is not None and t <= self._last_scan_t + _TICK_SLACK:
+            if t >= self._last_scan_t - _TICK_SLACK:
                 return []  # the same tick again: it already has its frame
             # Time went back: the robot restarted. Its clock starts over, so must ours;
             # a recording cannot continue across it (log times must increase).
             log.warning(
                 "robot %s clock went back from %.3f s to %.3f s (robot restarted?)",
                 self.robot,
-                self._last_frame_t,
+                self._last_scan_t,
                 t,
             )
             if self._recording is not None:
                 log.warning("ending %s: its log cannot continue on a new clock", self.demo)
                 outputs += self._end_recording()
                 outputs.append(self.specs())
-            self._next_due = None
-        if self._next_due is None:
-            self._next_due = math.ceil((t - _TICK_SLACK) * self.rate) / self.rate
-        if t + _TICK_SLACK < self._next_due:
-            return outputs
-        self._next_due = (math.floor((t + _TICK_SLACK) * self.rate) + 1) / self.rate
+            self._assembler.restart(t)
+            self._last_frame_t = None
+        self._last_scan_t = t
+        return outputs + self._frames(self._assembler.add_scan(scan, now))
+
+    def poll(self, now: float) -> list[Output]:
+        """Frames of ticks that waited ``max_wait`` wall seconds for a message (call often)."""
+        return self._frames(self._assembler.poll(now))
+
+    def _frames(self, ticks: list[Tick]) -> list[Output]:
+        outputs: list[Output] = []
+        for tick in ticks:
+            outputs += self._frame(tick)
+        return outputs
+
+    def _frame(self, tick: Tick) -> list[Output]:
+        if self.registry is None or self._world is None:
+            self._early_tick = tick
+            return []
+        outputs: list[Output] = []
+        t = tick.scan.t
         snapshot = Snapshot(
-            t=t, state=self._state, scan=scan, detections=self._detections, world=self._world
+            t=t, state=tick.state, scan=tick.scan, detections=tick.detections, world=self._world
         )
         values = self.registry.evaluate(self.selected, snapshot, period=self.period)
         frame = FeatureFrame(robot=self.robot, t=t, seq=self._seq, values=values, demo=self.demo)
@@ -272,12 +288,7 @@ class FeatureEngine:
 
     def _first_tick(self) -> float | None:
         """The time of the next frame, if the robot has been heard from."""
-        if self._next_due is not None:
-            return self._next_due
-        heard = [m.t for m in (self._state, self._detections) if m is not None]
-        if not heard:
-            return None
-        return math.ceil((max(heard) - _TICK_SLACK) * self.rate) / self.rate
+        return self._assembler.next_tick
 
     def _started(self, recording: Recording) -> DemoStarted:
         assert recording.started_t is not None
@@ -320,7 +331,9 @@ class FeatureEngine:
             f"--robot {self.robot}' running?"
         )
 
-    @staticmethod
-    def _refuse(reason: str, *, demo: str | None = None) -> Outcome:
-        log.info("refused: %s", reason)
+    def _refuse(self, reason: str, *, demo: str | None = None) -> Outcome:
+        # A teacher polls until the map is in: that refusal only at DEBUG, the map
+        # fetcher already says what the service is waiting for.
+        level = logging.DEBUG if self.registry is None else logging.INFO
+        log.log(level, "refused: %s", reason)
         return Outcome(CommandReply(accepted=False, reason=reason, demo=demo))

@@ -3,8 +3,8 @@
 Zenoh callbacks only enqueue: robot messages, commands and the world map go into one
 FIFO that the :func:`run` loop drains in arrival order. One queue, not a latest-value
 slot per sensor, because a frame must pair the scan of a tick with the state and
-detections of that same tick, and in ``--max-speed`` mode the robot can run up to its
-lead ahead of us; processing in order keeps each frame's snapshot consistent.
+detections of that same tick (:mod:`.assembly`), and in ``--max-speed`` mode the robot
+runs up to its lead ahead of us: nothing of a tick may be overwritten before its frame.
 """
 
 from __future__ import annotations
@@ -57,7 +57,7 @@ class FeaturesConfig:
     rate: float = 10.0
     select: tuple[str, ...] = ()  # empty: every feature the world has
     log_dir: Path = Path("out/logs")
-    map_retry: float = 1.0  # seconds between requests for the robot's map
+    map_retry: float = 0.5  # seconds between requests for the robot's map
 
 
 #: Robot messages the service listens to: inbox tag -> (key builder, message type).
@@ -111,10 +111,11 @@ def run(session: zenoh.Session, config: FeaturesConfig, stop: threading.Event) -
         try:
             while not stop.is_set():
                 try:
-                    kind, item = inbox.get(timeout=0.1)
+                    kind, item = inbox.get(timeout=0.05)
                 except queue.Empty:
+                    publishers.publish(engine.poll(time.monotonic()))
                     continue
-                publishers.publish(_handle(engine, kind, item))
+                publishers.publish(_handle(engine, kind, item, time.monotonic()))
         finally:
             publishers.publish(engine.close())
             fetcher.join(timeout=config.map_retry + 1.0)
@@ -143,7 +144,7 @@ def _enqueue_query(inbox: queue.Queue[tuple[str, Any]], kind: str) -> Callable[[
     return callback
 
 
-def _handle(engine: FeatureEngine, kind: str, item: Any) -> list[Output]:
+def _handle(engine: FeatureEngine, kind: str, item: Any, now: float) -> list[Output]:
     """Apply one inbox item to the engine; a malformed payload is logged and dropped."""
     if kind == "map":
         return engine.set_map(item)
@@ -156,12 +157,10 @@ def _handle(engine: FeatureEngine, kind: str, item: Any) -> list[Output]:
         log.warning("dropped a malformed message on %s: %s", key_of(engine.robot), exc)
         return []
     if isinstance(message, RobotState):
-        engine.on_state(message)
-        return []
+        return engine.on_state(message, now)
     if isinstance(message, Detections):
-        engine.on_detections(message)
-        return []
-    return engine.on_scan(message)
+        return engine.on_detections(message, now)
+    return engine.on_scan(message, now)
 
 
 def _serve(engine: FeatureEngine, command: str, query: zenoh.Query) -> list[Output]:
