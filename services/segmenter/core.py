@@ -49,6 +49,7 @@ from services.segmenter.fusion import (
     Fuser,
     Kind,
     ValidityIndex,
+    candidate_points,
     fuse_batch,
 )
 
@@ -181,7 +182,7 @@ class Segmenter:
         if not t > self._last_t:
             self._refuse(frame)
         values = frame.values
-        if not values.keys() <= self._names:
+        if not self._names.issuperset(values):
             raise SegmenterError(_unknown_message(t, values, self._names))
         self._last_t = t
         times = self._times
@@ -247,11 +248,7 @@ class Segmenter:
     def _refuse(self, frame: FeatureFrame) -> None:
         if self._finished:
             raise SegmenterError("push() after finish(): a Segmenter serves one demonstration")
-        what = "duplicates" if frame.t == self._last_t else "is before"
-        raise SegmenterError(
-            f"frame at t={frame.t} {what} the previous frame at t={self._last_t}: "
-            "frames must come in strictly increasing time order"
-        )
+        raise SegmenterError(_order_message(frame.t, self._last_t))
 
     # --- batch -------------------------------------------------------------------------
 
@@ -264,12 +261,8 @@ class Segmenter:
         nan = float("nan")
         for frame in frames:
             if not frame.t > last:
-                what = "duplicates" if frame.t == last else "is before"
-                raise SegmenterError(
-                    f"frame at t={frame.t} {what} the previous frame at t={last}: "
-                    "frames must come in strictly increasing time order"
-                )
-            if not frame.values.keys() <= self._names:
+                raise SegmenterError(_order_message(frame.t, last))
+            if not self._names.issuperset(frame.values):
                 raise SegmenterError(_unknown_message(frame.t, frame.values, self._names))
             last = frame.t
             times.append(frame.t)
@@ -345,12 +338,12 @@ class Segmenter:
         cand_t, cand_f, cand_k, cand_c = cand_t[order], cand_f[order], cand_k[order], cand_c[order]
         names_by_rank = sorted(spec.name for spec in specs)
         kinds: tuple[Kind, ...] = ("appear", "disappear", "peak")
-        candidates = [
-            CandidatePoint(names_by_rank[f], tt, kinds[k], c)
-            for f, tt, k, c in zip(
-                cand_f.tolist(), cand_t.tolist(), cand_k.tolist(), cand_c.tolist(), strict=True
-            )
-        ]
+        candidates = candidate_points(
+            [names_by_rank[f] for f in cand_f.tolist()],
+            cand_t.tolist(),
+            [kinds[k] for k in cand_k.tolist()],
+            cand_c.tolist(),
+        )
         boundaries = fuse_batch(
             candidates,
             cand_t,
@@ -387,6 +380,16 @@ def _check_specs(specs: Sequence[FeatureSpec]) -> tuple[FeatureSpec, ...]:
             )
         seen.add(spec.name)
     return specs
+
+
+def _order_message(t: float, last: float) -> str:
+    if t != t:
+        return "frame time is NaN: expected a finite time after the previous frame's"
+    what = "duplicates" if t == last else "is before"
+    return (
+        f"frame at t={t} {what} the previous frame at t={last}: "
+        "frames must come in strictly increasing time order"
+    )
 
 
 def _unknown_message(t: float, values: Mapping[str, object], names: frozenset[str]) -> str:

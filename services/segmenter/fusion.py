@@ -65,6 +65,35 @@ class BoundaryPoint:
     quorum: int
 
 
+_new = object.__new__
+_slots = vars(CandidatePoint)  # the slot descriptors, which write past the frozen __setattr__
+_set_feature = _slots["feature"].__set__
+_set_t = _slots["t"].__set__
+_set_kind = _slots["kind"].__set__
+_set_cost = _slots["cost"].__set__
+
+
+def candidate_points(
+    features: Sequence[str], times: Sequence[float], kinds: Sequence[Kind], costs: Sequence[float]
+) -> list[CandidatePoint]:
+    """Many candidates at once, built as ``CandidatePoint(f, t, k, c)`` would build them.
+
+    A frozen dataclass's ``__init__`` goes through ``object.__setattr__`` per field;
+    writing the slots directly is twice as fast, which matters for the batch path's tens
+    of thousands of candidates. (No ``__post_init__`` exists to skip.)
+    """
+    out: list[CandidatePoint] = []
+    append = out.append
+    for f, t, k, c in zip(features, times, kinds, costs, strict=True):
+        cand = _new(CandidatePoint)
+        _set_feature(cand, f)
+        _set_t(cand, t)
+        _set_kind(cand, k)
+        _set_cost(cand, c)
+        append(cand)
+    return out
+
+
 def quorum_for(n_valid: int, n_features: int, min_agree: int) -> int:
     """How many distinct features must agree, given how many hold valid data."""
     if n_features == 1:

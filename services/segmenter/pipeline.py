@@ -85,10 +85,12 @@ def batch_costs(values: np.ndarray, low: float, high: float, window: int) -> np.
     with np.errstate(invalid="ignore", over="ignore"):
         x = np.subtract(values, low)
         np.divide(x, high - low, out=x)
+        # Invalid samples hold NaN, so every window touching a gap has a NaN cost; +-inf
+        # is invalid too, so it becomes NaN before clipping would make it 0 or 1.
+        infinite = np.isinf(x)
+        if infinite.any():
+            x[infinite] = np.nan
         np.clip(x, 0.0, 1.0, out=x)
-        # Invalid samples hold NaN, so every window touching a gap has a NaN cost.
-        # (+-inf values are invalid too: make them NaN so they poison their windows.)
-        x[~np.isfinite(values)] = np.nan
         m = n - w + 1
         # Blocks that fit in cache: each sample is read w times by the shifted slices.
         block = 1 << 15
@@ -208,6 +210,8 @@ def feature_stream(
     """
     span = high - low
     w = window
+    wf = float(w)
+    five = w == 5
     c = centre_offset(w)
     starts, ends = runs
     emit = out.append
@@ -215,13 +219,15 @@ def feature_stream(
     push = win.append
     inf = _INF
     i = -1  # index of the current sample
-    run = 0  # length of the current valid run
+    in_run = False  # the previous sample was valid
+    full_at = NO_BOUND  # index where the current run's first window is full
     total = 0.0  # running sum of every cost so far
-    count = 0
+    count = 0.0  # how many costs so far (a float: the division is float / float)
     prev_h = 0.0  # h of the previous sample (0 outside a run's cost sequence)
     a = 0  # start index of the current plateau of h
     rising = False  # the current plateau started above its left neighbour: may be a peak
     bound = NO_BOUND  # a - c while rising, else NO_BOUND; changes only with `rising`
+    x0 = x1 = x2 = x3 = x4 = 0.0  # the paper's window of 5, oldest first
     while True:
         try:
             v = yield bound
@@ -236,45 +242,58 @@ def feature_stream(
                 x = 0.0
             elif x > 1.0:
                 x = 1.0
-            push(x)
-            run += 1
-            if run >= w:
-                if w == 5:  # the paper's window, unrolled (a third faster); same operations
-                    x0, x1, x2, x3, x4 = win
-                    mean = (x0 + x1 + x2 + x3 + x4) / 5
-                    d0, d1, d2, d3, d4 = x0 - mean, x1 - mean, x2 - mean, x3 - mean, x4 - mean
-                    cost = (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d4 * d4) / 5
-                else:
-                    s = 0.0
-                    for x in win:
-                        s += x
-                    mean = s / w
-                    acc = 0.0
-                    for x in win:
-                        d = x - mean
-                        acc += d * d
-                    cost = acc / w
-                total += cost
-                count += 1
-                h = cost if cost >= total / count else 0.0
-                if h != prev_h:
-                    if h < prev_h:
-                        if rising:
-                            emit((name, (a + i - 1) // 2 - c, PEAK, prev_h))
-                            rising = False
-                            bound = NO_BOUND
-                    else:
-                        rising = True
-                        bound = i - c
-                    a = i
-                    prev_h = h
+            # The window of 5 is kept in locals, which is a third faster than a deque;
+            # any other window uses the deque. Same operations, same order, either way.
+            if five:
+                x0 = x1
+                x1 = x2
+                x2 = x3
+                x3 = x4
+                x4 = x
+            else:
+                push(x)
+            if i < full_at:
+                if not in_run:  # a run starts
+                    in_run = True
+                    full_at = i + w - 1
+                    starts.append(i)
+                    ends.append(-1)
+                    if i > 0:
+                        emit((name, i, APPEAR, 0.0))
                 continue
-            if run == 1:
-                starts.append(i)
-                ends.append(-1)
-                if i > 0:
-                    emit((name, i, APPEAR, 0.0))
-        elif run:
+            if five:
+                mean = (x0 + x1 + x2 + x3 + x4) / 5.0
+                d0 = x0 - mean
+                d1 = x1 - mean
+                d2 = x2 - mean
+                d3 = x3 - mean
+                d4 = x4 - mean
+                cost = (d0 * d0 + d1 * d1 + d2 * d2 + d3 * d3 + d4 * d4) / 5.0
+            else:
+                s = 0.0
+                for x in win:
+                    s += x
+                mean = s / wf
+                acc = 0.0
+                for x in win:
+                    d = x - mean
+                    acc += d * d
+                cost = acc / wf
+            total += cost
+            count += 1.0
+            h = cost if cost >= total / count else 0.0
+            if h != prev_h:
+                if h < prev_h:
+                    if rising:
+                        emit((name, (a + i - 1) // 2 - c, PEAK, prev_h))
+                        rising = False
+                        bound = NO_BOUND
+                else:
+                    rising = True
+                    bound = i - c
+                a = i
+                prev_h = h
+        elif in_run:
             # The run ended at i-1: its last plateau is closed by the zero after it.
             if rising:
                 emit((name, (a + i - 1) // 2 - c, PEAK, prev_h))
@@ -283,5 +302,6 @@ def feature_stream(
             prev_h = 0.0
             ends[-1] = i - 1
             emit((name, i, DISAPPEAR, 0.0))
-            run = 0
+            in_run = False
+            full_at = NO_BOUND
             win.clear()
