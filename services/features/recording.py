@@ -67,7 +67,6 @@ class Recording:
         self.frames = 0
         #: The announced start (DemoStarted.t): the tick of the first frame.
         self.started_t: float | None = None
-        self.first_t: float | None = None
         self.last_t: float | None = None
         self.path = log_path(log_dir, robot, demo)
         try:
@@ -82,8 +81,6 @@ class Recording:
     def add(self, frame: FeatureFrame) -> None:
         """Append ``frame`` to the log and flush it."""
         self._write(lambda out: write_frame(out, frame))
-        if self.first_t is None:
-            self.first_t = frame.t
         self.last_t = frame.t
         self.frames += 1
 
