@@ -1,9 +1,12 @@
 """``apprentice up``: robot, features, segmenter and mirror on this machine, supervised.
 
-``up`` itself joins the bus as the one peer that listens (``--listen``); every service
-is a child process (``python -m services.cli <service>``) that connects to it with
-multicast off, so restarting any service never takes the bus down, and other shells
-(``apprentice console``, ``apprentice watch``) join by connecting to the same endpoint.
+``up`` hosts the bus: its own Zenoh session is a router listening on ``--listen``, and
+every service is a child process (``python -m services.cli <service>``) connecting to it
+as a client, multicast off: the topology of ``compose.yaml`` (router + clients) on one
+machine. Restarting a service never takes the bus down, a restarted service's history
+queries reach every publisher through the router at once (in a mesh of peers they could
+miss one not connected yet), and other shells (``apprentice console``, ``apprentice
+watch``) join by connecting to the same endpoint.
 It says "ready" once every service's liveliness token is on the bus, restarts a child
 that dies (``--max-restarts``, with doubling backoff), and on Ctrl-C or SIGTERM stops
 them all: SIGTERM, then SIGKILL after ``--grace`` seconds (see :mod:`services.supervisor`).
@@ -102,7 +105,7 @@ class UpConfig:
     def service_argv(self, service: str, start: int) -> list[str]:
         """``apprentice <service> ...`` arguments of the ``start``-th start of ``service``."""
         common = ["--robot", self.robot, "--log-level", self.log_level]
-        common += ["--mode", "peer", "--connect", self.connect, "--no-multicast"]
+        common += ["--mode", "client", "--connect", self.connect, "--no-multicast"]
         if service == "robot":
             pace = ["--max-speed"] if self.max_speed else ["--speed", f"{self.speed:g}"]
             return ["robot", "--world", self.world, "--seed", str(self.seed), *pace, *common]
@@ -280,8 +283,8 @@ def parser() -> argparse.ArgumentParser:
         "--listen",
         default=DEFAULT_LISTEN,
         metavar="ENDPOINT",
-        help="where the bus listens; the services, the console and watch connect here "
-        "(tcp/0.0.0.0:7447 lets other machines join)",
+        help="where up's Zenoh router listens; the services, the console and watch connect "
+        "here (tcp/0.0.0.0:7447 lets other machines join)",
     )
     p.add_argument(
         "--max-restarts",
@@ -362,7 +365,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     config = config_from_args(args)
     stop = stop_event()
-    options = ZenohOptions(mode="peer", listen=(config.listen,), multicast=False)
+    # A router, not a peer: it routes between its clients (see the module docstring).
+    # ZenohOptions.mode only offers what services may be; extra entries override it.
+    options = ZenohOptions(listen=(config.listen,), multicast=False, extra={"mode": "router"})
     with open_session(options) as session:
         return run(session, config, stop)
 
