@@ -177,45 +177,31 @@ def test_json_lines_and_count_stop_after_n_distinct_boundaries(
 
 def test_missed_samples_are_reported_on_stderr(peers: Callable[[], zenoh.Session]) -> None:
     source, watch_session = peers(), peers()
-    # A lossy publisher with no cache to recover from, so a gap stays a gap.
-    publisher = zext.declare_advanced_publisher(
-        source,
-        keys.boundaries_key("r1"),
-        encoding=JSON,
-        congestion_control=zenoh.CongestionControl.DROP,
-        cache=zext.CacheConfig(max_samples=1),
-        publisher_detection=True,
-        sample_miss_detection=zext.MissDetectionConfig(heartbeat=0.2, sporadic_heartbeat=None),
-    )
-    flood = source.declare_publisher("test/flood", congestion_control=zenoh.CongestionControl.DROP)
-    stalled, released = threading.Event(), threading.Event()
-
-    def stall(_: zenoh.Sample) -> None:
-        # Holds the watcher's receive path, so the publisher's queue overflows and drops.
-        if not stalled.is_set():
-            stalled.set()
-            time.sleep(1.0)
-            released.set()
-
-    blocker = watch_session.declare_subscriber("test/flood", stall)
+    # Samples numbered as an advanced publisher numbers them, with 3, 4 and 5 lost on the
+    # way: the gap miss detection looks for, without having to overload a link.
+    publisher = source.declare_publisher(keys.boundaries_key("r1"), encoding=JSON)
     try:
         with watching(watch_session, WatchConfig(robot="r1")) as (out, err, _):
-            publisher.put(encode(boundary(1, 1.0)))
-            assert wait_until(lambda: " boundary 1 " in out.getvalue())
-            payload = b"x" * 65536
-            index = 2
             deadline = time.monotonic() + 10.0
-            while not released.is_set():
-                flood.put(payload)
-                publisher.put(encode(boundary(index, float(index))))
-                index += 1
-                assert time.monotonic() < deadline
-            assert wait_until(lambda: "missed" in err.getvalue())
-        assert "apprentice watch: warning: missed" in err.getvalue()
-        assert "on apprentice/@v1/r1/boundaries from publisher" in err.getvalue()
+            while " boundary 1 " not in out.getvalue():  # until the watcher is subscribed
+                assert time.monotonic() < deadline, "the watcher never got boundary 1"
+                publisher.put(
+                    encode(boundary(1, 1.0)), source_info=zenoh.SourceInfo(publisher.id, 1)
+                )
+                time.sleep(0.05)
+            for sn in (2, 6, 7):
+                publisher.put(
+                    encode(boundary(sn, float(sn))), source_info=zenoh.SourceInfo(publisher.id, sn)
+                )
+            assert wait_until(
+                lambda: " boundary 7 " in out.getvalue() and "missed" in err.getvalue()
+            )
+        assert (
+            f"apprentice watch: warning: missed 3 sample(s) on apprentice/@v1/r1/boundaries "
+            f"from publisher {publisher.id.zid}"
+        ) in err.getvalue()
+        assert [line.split()[3] for line in out.getvalue().splitlines()] == ["1", "2", "6", "7"]
     finally:
-        blocker.undeclare()
-        flood.undeclare()
         publisher.undeclare()
 
 
