@@ -146,3 +146,13 @@ def test_the_installed_command_runs_and_fails_cleanly(tmp_path: Path) -> None:
     )
     assert helped.returncode == 0
     assert "(default: 4.0)" in helped.stdout and "--min-agree" in helped.stdout
+
+
+def test_a_log_with_no_frames_has_no_boundaries(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "empty.features.jsonl"
+    write_log(path, hallway_demo().header(demo="empty"), [])
+    assert cli.main(["segment", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "0 frames" in out and "no boundaries" in out and "1 segment:" in out

@@ -136,7 +136,8 @@ def format_report(seg: Segmentation) -> str:
     if not boundaries:
         lines.append(f"no boundaries ({len(seg.result.candidates)} candidates, none agreed)")
     else:
-        lines.append(f"{len(boundaries)} boundaries ({len(seg.result.candidates)} candidates):")
+        plural = "boundary" if len(boundaries) == 1 else "boundaries"
+        lines.append(f"{len(boundaries)} {plural} ({len(seg.result.candidates)} candidates):")
         lines += _table(
             ("#", "t (s)", "features", "score", "quorum"),
             [
@@ -146,7 +147,7 @@ def format_report(seg: Segmentation) -> str:
             right=(True, True, False, True, True),
         )
     segments = segments_of(boundaries, seg.t_start, seg.t_end)
-    lines += ["", f"{len(segments)} segments:"]
+    lines += ["", f"{len(segments)} segment{'s' if len(segments) != 1 else ''}:"]
     lines += _table(
         ("#", "start (s)", "end (s)", "length (s)", "begins with"),
         [
@@ -218,9 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help="distinct features that must agree (fewer where fewer hold valid data)",
     )
-    parser.add_argument(
-        "--log-level", default="WARNING", choices=LOG_LEVELS, help="stderr log level"
-    )
+    parser.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="stderr log level")
     return parser
 
 
