@@ -18,6 +18,7 @@ from test_segmenter_service_support import (
     segmenter_running,
 )
 
+from protocol import keys
 from services.mirror.outputs import OutputConfig
 from services.mirror.readback import latest, read_rrd, series
 from services.mirror.service import MirrorConfig
@@ -38,7 +39,7 @@ def test_the_mirror_records_the_boundaries_the_real_segmenter_publishes(
     assert len(expected) >= 2, "the seeded demonstration should have several boundaries"
 
     bus, segmenter_peer, mirror_peer, watcher = peers(), peers(), peers(), peers()
-    robot = FakeRobotSide(bus, "r1")
+    robot = FakeRobotSide(bus, "r1", others=False)  # the real ones publish the rest
     features = FeaturePublisher(bus)
     collector = Collector(watcher)
     rrd = tmp_path / "segmented.rrd"
@@ -46,7 +47,9 @@ def test_the_mirror_records_the_boundaries_the_real_segmenter_publishes(
         with segmenter_running(segmenter_peer, SegmenterConfig(robot="r1")):
             # The segmenter subscribes to frames last: once a publisher there sees a
             # subscriber (the mirror is not up yet), all its subscriptions are known here.
-            wait_until(lambda: robot.plain["features"].matching_status, what="the segmenter")
+            probe = bus.declare_publisher(keys.features_key("r1"))
+            wait_until(lambda: probe.matching_status, what="the segmenter's subscriptions")
+            probe.undeclare()
             mirror = start_mirror(
                 mirror_peer,
                 MirrorConfig(robot="r1", outputs=OutputConfig(save=rrd), map_retry=0.1),

@@ -75,9 +75,11 @@ def world(robot: str) -> WorldMap:
 
 
 class FakeRobotSide:
-    """Publishes as the robot, feature and segmenter services do, for one robot."""
+    """Publishes as the robot service does, for one robot, and (``others``) as the
+    feature and segmenter services do: advanced publishers with caches where they use them.
+    """
 
-    def __init__(self, session: zenoh.Session, robot: str) -> None:
+    def __init__(self, session: zenoh.Session, robot: str, *, others: bool = True) -> None:
         self.robot = robot
         self.map_queries = 0
         self._session = session
@@ -100,8 +102,7 @@ class FakeRobotSide:
             for name, key_of in (
                 ("state", keys.state_key),
                 ("scan", keys.scan_key),
-                ("features", keys.features_key),
-                ("candidates", keys.candidates_key),
+                *((("candidates", keys.candidates_key),) if others else ()),
             )
         }
         self.advanced = {
@@ -117,10 +118,12 @@ class FakeRobotSide:
                 ),
             )
             for name, key_of in (
+                ("features", keys.features_key),
                 ("feature-specs", keys.feature_specs_key),
                 ("boundaries", keys.boundaries_key),
                 ("demo", keys.demo_key),
             )
+            if others
         }
         self._closing.extend(self.plain.values())
         self._closing.extend(self.advanced.values())
@@ -433,12 +436,18 @@ def test_a_late_mirror_gets_the_current_demonstrations_boundaries_once(
     try:
         # The demonstration and three boundaries happen before the mirror exists.
         robot.put("demo", DemoStarted(robot="r1", demo="d1", t=0.0, rate=10.0, features=SPECS))
+        for i in range(61):
+            t = round(0.1 * i, 6)
+            values = {"wall.left": left(t), "wall.right": right(i)}
+            robot.put("features", FeatureFrame(robot="r1", t=t, seq=i, values=values, demo="d1"))
         for index, t in ((1, 2.0), (2, 4.0), (3, 6.0)):
             robot.put("boundaries", boundary("r1", index, t))
         mirror = start_mirror(
             mirror_peer, MirrorConfig(robot="r1", outputs=OutputConfig(save=rrd), map_retry=0.1)
         )
-        wait_until(lambda: mirror.drew("r1", boundaries=3, demo_events=1), what="the history")
+        wait_until(
+            lambda: mirror.drew("r1", boundaries=3, demo_events=1, frames=61), what="the history"
+        )
         wait_until(robot.matched, what="the mirror's subscribers")
         for i in range(100, 121):
             robot.state(0.1 * i)
@@ -457,6 +466,11 @@ def test_a_late_mirror_gets_the_current_demonstrations_boundaries_once(
         "boundary 3 of demo d1",
         "boundary 4 of demo d1",
     ]
+    # The frames came from the feature service's cache: whole series, boundaries marked.
+    assert [v for _, v in series(rec["/r1/features/wall.left"])] == pytest.approx(
+        [left(round(0.1 * i, 6)) for i in range(61)]
+    )
+    assert [t for t, _ in series(rec["/r1/boundary_marks/wall.left"])] == [2.0, 4.0, 6.0]
     # Only boundary 4 lies within the poses this mirror saw, so only it is on the map.
     assert latest(rec["/r1/boundaries"], "Boxes2D:labels") == ["4"]
     assert latest(rec["/r1/boundaries"], "Boxes2D:centers") == [pytest.approx([5.5, 1.0])]

@@ -17,7 +17,7 @@ entity                              archetype        what
 ``/<robot>/map/objects``            Boxes2D          boxes in their color, labelled by id (static)
 ``/<robot>/map/bounds``             LineStrips2D     drivable rectangle (static)
 ``/<robot>/robot``                  Arrows2D         pose: position and heading
-``/<robot>/path``                   LineStrips2D     driven path, one segment per state (the
+``/<robot>/path``                   LineStrips2D     driven path, a segment per 5 cm (the
                                                      blueprint shows all up to the cursor)
 ``/<robot>/plan``                   LineStrips2D     planned path still to drive
 ``/<robot>/waypoints``              Points2D         pending waypoints, numbered 1..n
@@ -28,8 +28,8 @@ entity                              archetype        what
                                                      cleared when a demonstration starts
 ``/<robot>/scan``                   Points2D         laser hits, world frame
 ``/<robot>/detections``             Points2D         objects seen, world frame, their color
-``/<robot>/gripper/open``           Scalars          1 open, 0 closed
-``/<robot>/gripper/raised``         Scalars          1 raised, 0 lowered
+``/<robot>/gripper/open``           Scalars          1 open, 0 closed (steps, on change)
+``/<robot>/gripper/raised``         Scalars          1 raised, 0 lowered (steps, on change)
 ``/<robot>/gripper/state``          TextLog          a line when the gripper changes
 ``/<robot>/features/<name>``        Scalars          the feature's values (gap where None)
 ``/<robot>/candidates/<name>``      Scalars          candidate markers on that series

@@ -57,7 +57,7 @@ class RobotPaths:
 
     @property
     def path(self) -> str:
-        """The path driven: one short segment per state, shown from the start up to the cursor."""
+        """The path driven: a segment per 5 cm, shown from the start up to the cursor."""
         return self._path("path")
 
     @property

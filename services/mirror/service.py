@@ -1,13 +1,17 @@
 """The mirror service: subscribes to one robot (or every robot) and draws it into Rerun.
 
 ``run(session, config, stop)`` declares the subscriptions and a liveliness token
-(serving ``*``: one per robot drawn, like the segmenter), then
-its own thread is the one worker that decodes and logs; Zenoh callbacks only store
-payloads in an :class:`Inbox`. Boundaries, lifecycle events, feature specs and
-candidates use advanced subscribers with history, so a mirror that starts late still
-draws the current demonstration's boundaries. A malformed payload is logged (the key
-and the failing field) and dropped. When ``stop`` is set, everything received is drawn,
-waiting boundaries are placed, and the recording is flushed and closed.
+(serving ``*``: one per robot drawn, like the segmenter), then its own thread is the one
+worker that decodes and logs; Zenoh callbacks only store payloads in an :class:`Inbox`.
+Each subscription's callback runs on its own thread, so messages of different keys can
+arrive in any order: markers wait for the frames of their time, squares for the poses.
+
+Boundaries, lifecycle events, feature specs, frames and candidates use advanced
+subscribers with history, so a mirror that starts late still draws the current
+demonstration's boundaries and series (the robot's poses from before it started are not
+on the bus, so those boundaries get no square on the map). A malformed payload is
+logged (the key and the failing field) and dropped. When ``stop`` is set, everything
+received is drawn, waiting boundaries are placed, and the recording is flushed and closed.
 """
 
 from __future__ import annotations
@@ -47,10 +51,11 @@ PLAIN: dict[str, tuple[Callable[[str], str], Any]] = {
     "state": (keys.state_key, RobotState),
     "scan": (keys.scan_key, Scan),
     "detections": (keys.detections_key, Detections),
-    "features": (keys.features_key, FeatureFrame),
 }
-#: Kinds whose publishers keep a history cache a late subscriber can ask for.
+#: Kinds whose publishers keep a history cache a late subscriber can ask for (the
+#: feature service caches the frames too, so a late mirror still draws whole series).
 WITH_HISTORY: dict[str, tuple[Callable[[str], str], Any]] = {
+    "features": (keys.features_key, FeatureFrame),
     "feature-specs": (keys.feature_specs_key, FeatureSpecs),
     "candidates": (keys.candidates_key, Candidate),
     "boundaries": (keys.boundaries_key, Boundary),
