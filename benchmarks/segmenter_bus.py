@@ -288,6 +288,8 @@ def throughput(session: zenoh.Session, endpoint: str, robots: int, seconds: floa
     names = [f"b{n:03d}" for n in range(robots)]
     demos = {r: make_demo(1000 + n, names=FEATURES, duration=seconds) for n, r in enumerate(names)}
     frames = {r: list(demos[r].frames(robot=r, demo="demo-1")) for r in names}
+    ticks = min(len(f) for f in frames.values())  # generated lengths vary by a few frames
+    frames = {r: f[:ticks] for r, f in frames.items()}
     payloads = {r: [encode(f) for f in frames[r]] for r in names}
     due = {r: triggers(demos[r], frames[r]) for r in names}
     expected = {
@@ -332,7 +334,6 @@ def throughput(session: zenoh.Session, endpoint: str, robots: int, seconds: floa
         )
         before = [p.cpu_times() for p in (seg_proc, sink_proc, me)]
         sent: dict[tuple[str, int], float] = {}
-        ticks = len(frames[names[0]])
         wall0 = time.perf_counter()
         late = 0.0
         spread = 0.1 / robots

@@ -21,7 +21,8 @@ robot. Out per robot:
 
 Malformed payloads, and payloads whose ``robot`` is not the robot of their key, are
 dropped with a throttled warning naming the key and the field. The other bad-input rules
-are in :mod:`services.segmenter.tracker`.
+are in :mod:`services.segmenter.tracker`. Stopping the service does not finish the open
+demonstrations (they did not end): a segmenter started again recovers them from history.
 """
 
 from __future__ import annotations
