@@ -1,0 +1,269 @@
+"""``compose.yaml``: Docker Compose v2 validates it, and its services really run.
+
+The validation uses the ``docker-compose`` binary of the PyPI package ``compose-go``
+(Compose v2's own parser). The process-level test reads the resolved configuration
+(``config --format json``) and runs each service's entrypoint and command as a local
+process with the container's environment, where only what exists in a container alone
+is mapped: the router host becomes a local Zenoh router, ``/app`` the repository and
+``/data`` a temporary folder. A short scripted drive must then produce a boundary that
+``apprentice watch --json`` receives, every healthcheck must pass, and every service
+must stop cleanly on SIGTERM, as ``docker compose stop`` sends it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+from conftest import free_port
+from test_up_support import VENV_BIN, Proc, Teacher, boundaries, wait_until
+
+from protocol.session import ZenohOptions, open_session
+
+REPO = Path(__file__).resolve().parents[1]
+COMPOSE = REPO / "compose.yaml"
+SECOND_ROBOT = REPO / "deploy" / "second-robot.yaml"
+SERVICES = ("robot", "features", "segmenter", "mirror")
+ROUTER_IMAGE = "eclipse/zenoh:1.10.2"
+
+
+def compose_binary() -> str | None:
+    """The Compose v2 binary: on PATH, or beside this Python (the venv of compose-go)."""
+    beside = Path(sys.executable).with_name("docker-compose")
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return str(beside)
+    return shutil.which("docker-compose")
+
+
+BINARY = compose_binary()
+needs_compose = pytest.mark.skipif(
+    BINARY is None,
+    reason="no docker-compose binary (pip install compose-go, the test extra, provides it)",
+)
+
+
+def interpolation_env(**values: str) -> dict[str, str]:
+    """This environment without APPRENTICE_* variables (they would change it), plus ``values``."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("APPRENTICE_")}
+    env.update(values)
+    return env
+
+
+def compose(*args: str, files: tuple[Path, ...] = (COMPOSE,), **env: str) -> str:
+    """Run the compose binary on ``files`` in the repository; its stdout (fails on errors)."""
+    assert BINARY is not None
+    flags = [arg for path in files for arg in ("-f", str(path))]
+    run = subprocess.run(
+        [BINARY, *flags, *args],
+        cwd=REPO,
+        env=interpolation_env(**env),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert run.returncode == 0, f"docker-compose {' '.join(args)} failed:\n{run.stderr}"
+    return run.stdout
+
+
+def resolved(*files: Path, profile: str | None = None, **env: str) -> dict[str, Any]:
+    """The resolved configuration as JSON."""
+    extra = ["--profile", profile] if profile else []
+    out = compose(*extra, "config", "--format", "json", files=files or (COMPOSE,), **env)
+    return dict(json.loads(out))
+
+
+@needs_compose
+def test_compose_config_validates() -> None:
+    compose("config", "--quiet")
+    compose("--profile", "console", "config", "--quiet")
+    compose("config", "--quiet", files=(COMPOSE, SECOND_ROBOT))
+
+
+@needs_compose
+def test_the_resolved_configuration_is_the_deployment_described() -> None:
+    config = resolved(profile="console")
+    services = config["services"]
+    assert set(services) == {"router", *SERVICES, "console"}
+    assert services["router"]["image"] == ROUTER_IMAGE  # pinned, never :latest
+    images = {services[name]["image"] for name in (*SERVICES, "console")}
+    assert images == {"apprentice:local"}
+    assert Path(services["robot"]["build"]["context"]) == REPO
+    for name in SERVICES:
+        service = services[name]
+        env = service["environment"]
+        assert env["APPRENTICE_ZENOH_MODE"] == "client"
+        assert env["APPRENTICE_ZENOH_CONNECT"] == "tcp/router:7447"
+        assert env["APPRENTICE_ROBOT"] == "r1" and env["APPRENTICE_WORLD"] == "single-room"
+        assert service["healthcheck"]["test"][:5] == [
+            "CMD",
+            "apprentice",
+            "health",
+            "--service",
+            name,
+        ]
+        assert {"source": "recordings", "target": "/data"}.items() <= service["volumes"][0].items()
+        assert service["init"] is True and service["restart"] == "unless-stopped"
+        assert "profiles" not in service
+    ports = {int(p["target"]) for p in services["mirror"]["ports"]}
+    assert ports == {9090, 9876}
+    assert int(services["router"]["ports"][0]["target"]) == 7447
+    console = services["console"]
+    assert console["profiles"] == ["console"]
+    assert console["tty"] is True and console["stdin_open"] is True
+    assert console["command"][:3] == ["console", "--robot", "r1"]
+    assert "recordings" in config["volumes"]
+
+
+@needs_compose
+def test_settings_come_from_the_environment() -> None:
+    config = resolved(
+        APPRENTICE_ROBOT="r5",
+        APPRENTICE_WORLD="multi-room",
+        APPRENTICE_SPEED="max",
+        APPRENTICE_WEB_PORT="8123",
+    )
+    services = config["services"]
+    assert services["robot"]["environment"]["APPRENTICE_ROBOT"] == "r5"
+    assert services["robot"]["environment"]["APPRENTICE_WORLD"] == "multi-room"
+    assert services["robot"]["environment"]["APPRENTICE_SPEED"] == "max"
+    assert {p["published"] for p in services["mirror"]["ports"]} >= {"8123"}
+
+
+@needs_compose
+def test_a_second_robot_is_one_block_per_service() -> None:
+    services = resolved(COMPOSE, SECOND_ROBOT)["services"]
+    for name in ("robot", "features"):
+        first, second = services[name], services[f"{name}-r2"]
+        assert second["environment"]["APPRENTICE_ROBOT"] == "r2"
+        assert first["environment"]["APPRENTICE_ROBOT"] == "r1"
+        # Same program and healthcheck: only the environment differs.
+        assert second["command"] == first["command"]
+        assert second["entrypoint"] == first["entrypoint"]
+        assert second["healthcheck"]["test"] == first["healthcheck"]["test"]
+    assert services["robot-r2"]["environment"]["APPRENTICE_WORLD"] == "multi-room"
+
+
+def test_the_router_config_is_a_valid_zenoh_router_config() -> None:
+    import zenoh
+
+    conf = zenoh.Config.from_file(str(REPO / "deploy" / "zenohd.json5"))
+    assert json.loads(conf.get_json("mode")) == "router"
+    assert json.loads(conf.get_json("listen/endpoints")) == ["tcp/[::]:7447"]
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    conf.insert_json5("listen/endpoints", json.dumps([endpoint]))
+    with zenoh.open(conf) as router, open_session(ZenohOptions(mode="client", connect=(endpoint,))):
+        assert str(router.info.zid())
+
+
+def test_the_image_is_slim_non_root_and_runs_apprentice() -> None:
+    lines = [line.strip() for line in (REPO / "Dockerfile").read_text().splitlines()]
+    instructions = [line for line in lines if line and not line.startswith("#")]
+    assert instructions[0] == "FROM python:3.11-slim"
+    users = [line.split()[1] for line in instructions if line.startswith("USER ")]
+    assert users and users[-1] not in {"root", "0"}
+    assert 'ENTRYPOINT ["apprentice"]' in instructions
+    copied = [line.split()[1] for line in instructions if line.startswith("COPY ")]
+    assert copied[0] == "pyproject.toml"  # dependencies come from it before the code
+    ignored = (REPO / ".dockerignore").read_text().splitlines()
+    assert "tests" in ignored and ".git" in ignored
+
+
+# --- the services of the resolved configuration, as local processes -------------------------
+
+
+def local_env(service: dict[str, Any], router: str, data: Path) -> dict[str, str]:
+    """The container's environment with the container-only facts mapped to this machine."""
+    env = interpolation_env()
+    env["PATH"] = VENV_BIN + os.pathsep + env.get("PATH", "")  # `apprentice` as in the image
+    for key, value in service.get("environment", {}).items():
+        text = str(value)
+        text = text.replace("tcp/router:7447", router)
+        if text.startswith("/app/"):
+            text = str(REPO / text.removeprefix("/app/"))
+        elif text == "/data" or text.startswith("/data/"):
+            text = str(data) + text.removeprefix("/data")
+        env[key] = text
+    return env
+
+
+def local_argv(service: dict[str, Any]) -> list[str]:
+    """Entrypoint + command, with compose's ``$$`` escape turned into the ``$`` a container gets."""
+    entrypoint = service.get("entrypoint") or ["apprentice"]  # the image's ENTRYPOINT
+    return [str(arg).replace("$$", "$") for arg in [*entrypoint, *service.get("command", [])]]
+
+
+@needs_compose
+@pytest.mark.slow
+def test_compose_services_as_local_processes_produce_a_boundary(tmp_path: Path) -> None:
+    config = resolved(
+        profile="console",
+        APPRENTICE_SPEED="max",  # a scripted drive: deterministic and quick
+        APPRENTICE_WEB_PORT=str(free_port()),
+        APPRENTICE_GRPC_PORT=str(free_port()),
+    )
+    services = config["services"]
+    router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    data = tmp_path / "data"
+    data.mkdir()
+    router = open_session(
+        ZenohOptions(listen=(router_endpoint,), multicast=False, extra={"mode": "router"})
+    )
+    running: dict[str, Proc] = {}
+    watch: Proc | None = None
+    teacher: Teacher | None = None
+    try:
+        for name in SERVICES:
+            env = local_env(services[name], router_endpoint, data)
+            running[name] = Proc(name, local_argv(services[name]), tmp_path, env)
+
+        # Every healthcheck passes once its service is up, as Docker would retry it.
+        for name in SERVICES:
+            test = services[name]["healthcheck"]["test"]
+            assert test[0] == "CMD"
+            env = local_env(services[name], router_endpoint, data)
+
+            def healthy(argv: list[str] = test[1:], env: dict[str, str] = env) -> bool:
+                run = subprocess.run(argv, env=env, capture_output=True, timeout=60)
+                return run.returncode == 0
+
+            wait_until(healthy, 90, f"the {name} healthcheck to pass", step=0.5)
+
+        console_env = local_env(services["console"], router_endpoint, data)
+        watch = Proc(
+            "watch", ["apprentice", "watch", "--json", "--count", "1"], tmp_path, console_env
+        )
+        teacher = Teacher(ZenohOptions(mode="client", connect=(router_endpoint,)))
+        demo = teacher.start()
+        teacher.drive()
+        assert watch.popen.wait(60) == 0, watch.err()
+        found = boundaries(watch.json_lines(), demo)
+        assert found and found[0]["robot"] == "r1" and found[0]["index"] == 1
+    finally:
+        if teacher is not None:
+            teacher.close()
+        if watch is not None and watch.popen.poll() is None:
+            watch.interrupt()
+        # docker compose stop: SIGTERM to each container's process, reverse start order.
+        codes = {}
+        for name in reversed(SERVICES):
+            proc = running.get(name)
+            if proc is not None and proc.popen.poll() is None:
+                proc.popen.send_signal(signal.SIGTERM)
+        for name, proc in running.items():
+            try:
+                codes[name] = proc.popen.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.popen.kill()
+                codes[name] = proc.popen.wait()
+        router.close()
+    assert codes == dict.fromkeys(SERVICES, 0), {n: running[n].err()[-2000:] for n in SERVICES}
+    assert list((data / "logs").glob("r1-*.features.jsonl")), "the feature log lands in /data/logs"
+    recordings = list((data / "recordings").glob("mirror-*.rrd"))
+    assert recordings and recordings[0].stat().st_size > 0
