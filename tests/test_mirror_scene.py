@@ -20,6 +20,7 @@ from protocol.messages import (
     Detections,
     FeatureFrame,
     FeatureSpec,
+    FeatureSpecs,
     GripperState,
     Point,
     Pose2D,
@@ -345,3 +346,20 @@ def test_inbox_keeps_every_event_and_the_newest_sensor_samples() -> None:
         ("boundaries", b"2"),
     ]
     assert inbox.replaced == 4 and not inbox.wait(0.0) and inbox.take() == []
+
+
+def test_the_series_shown_follow_the_last_selection(recorded: Recorded) -> None:
+    mirror, close = recorded()
+    everything = [*SPECS, FeatureSpec(name="c", unit="m/s", low=0.0, high=1.0)]
+    mirror.handle("r1", FeatureSpecs(robot="r1", rate=10.0, selected=everything))
+    assert list(mirror.scenes["r1"].features) == ["a", "b", "c"]
+    mirror.handle("r1", DemoStarted(robot="r1", demo="d1", t=0.0, rate=10.0, features=SPECS[:1]))
+    assert list(mirror.scenes["r1"].features) == ["a"]
+    mirror.handle("r1", FeatureFrame(robot="r1", t=0.0, seq=0, values={"a": 1.0, "x": 0.5}))
+    assert list(mirror.scenes["r1"].features) == ["a", "x"]  # a frame's unannounced feature
+    mirror.handle("r1", FeatureFrame(robot="r1", t=0.1, seq=1, values={"a": 1.0, "x": 0.5}))
+    mirror.handle("r1", boundary(1, 0.1))
+    rec = close()
+    assert len(series(rec["/r1/boundary_marks/a"])) == 1
+    assert "/r1/boundary_marks/c" not in rec or not series(rec["/r1/boundary_marks/c"])
+    assert latest(rec["/r1/features/c"], "SeriesLines:names") == ["c [m/s]"]

@@ -71,8 +71,10 @@ class RobotScene:
         self.rec = recording
         self.robot = robot
         self.paths = RobotPaths(robot)
-        #: Features to show, in announcement order; the spec is None until one is announced.
+        #: Features shown: the last selection announced, in its order, plus any a frame
+        #: names; the spec is None for a feature no announcement described.
         self.features: dict[str, FeatureSpec | None] = {}
+        self._specs: dict[str, FeatureSpec] = {}
         self.layout_changed = True
         self.world: str | None = None
         # Styles that do not change: logged once, so each sample logs only its geometry.
@@ -106,24 +108,36 @@ class RobotScene:
         self.rec.log(self.paths.events, rr.TextLog(text, level=level))
 
     def _announce(self, specs: list[FeatureSpec]) -> None:
+        """A selection was announced: its features, in its order, are the series shown."""
         for spec in specs:
-            if self.features.get(spec.name) != spec:
-                self.layout_changed = True
-                self.features[spec.name] = spec
+            self._series_of(spec.name)
+            if self._specs.get(spec.name) != spec:
+                self._specs[spec.name] = spec
                 unit = f" [{spec.unit}]" if spec.unit else ""
                 self.rec.log(
                     self.paths.feature(spec.name),
                     rr.SeriesLines(names=f"{spec.name}{unit}", widths=2.0),
                     static=True,
                 )
+        shown: dict[str, FeatureSpec | None] = {spec.name: spec for spec in specs}
+        if shown != self.features:
+            self.features = shown
+            self.layout_changed = True
 
     def _known_feature(self, name: str) -> None:
+        """A frame or candidate names ``name``: show it even if no selection announced it."""
+        self._series_of(name)
         if name not in self.features:
-            self.features[name] = None
+            self.features[name] = self._specs.get(name)
             self.layout_changed = True
-            self.rec.log(self.paths.feature(name), rr.SeriesLines(names=name), static=True)
-        if name not in self._series:
-            self._series[name] = SeriesHistory()
+
+    def _series_of(self, name: str) -> SeriesHistory:
+        """The value history of ``name``, created (with its series' styles) on first use."""
+        series = self._series.get(name)
+        if series is None:
+            series = self._series[name] = SeriesHistory()
+            if name not in self._specs:
+                self.rec.log(self.paths.feature(name), rr.SeriesLines(names=name), static=True)
             self.rec.log(
                 self.paths.candidates(name),
                 rr.SeriesPoints(
@@ -141,6 +155,7 @@ class RobotScene:
                 ),
                 static=True,
             )
+        return series
 
     # --- robot service -----------------------------------------------------------------------
 
@@ -242,8 +257,6 @@ class RobotScene:
     def on_specs(self, specs: FeatureSpecs) -> None:
         """Name each selected feature's series with its unit and note its range."""
         self.counts["specs"] += 1
-        for spec in specs.selected:
-            self._known_feature(spec.name)
         self._announce(list(specs.selected))
 
     def on_frame(self, frame: FeatureFrame) -> None:
@@ -272,7 +285,7 @@ class RobotScene:
             if not final and (self._last_frame_t is None or self._last_frame_t < mark.t):
                 waiting.append(mark)
                 continue
-            names = list(self._series) if mark.feature is None else [mark.feature]
+            names = list(self.features) if mark.feature is None else [mark.feature]
             for name in names:
                 value = self._series[name].nearest(mark.t, VALUE_GAP)
                 if value is None:
@@ -392,8 +405,6 @@ class RobotScene:
         if started.demo in self._demos_started:
             return  # the same announcement from history and live
         self._demos_started.add(started.demo)
-        for spec in started.features:
-            self._known_feature(spec.name)
         self._announce(list(started.features))
         self._at(started.t)
         self.rec.log(self.paths.boundaries, rr.Clear(recursive=False))
