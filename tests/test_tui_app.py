@@ -366,7 +366,9 @@ def test_features_choice_meters_and_demo_start(bus: tuple[ScriptedPeer, zenoh.Se
         listing = app.query_one("#feature-list")
         await until(pilot, lambda: listing.option_count == 3, "the registry")  # type: ignore[attr-defined]
         assert listing.selected == ["wall.left", "wall.right"]  # type: ignore[attr-defined]
-        assert "0..2.5 m · clearance on the left" in screen_text(app)
+        text = screen_text(app)
+        assert "0..2.5 m · clearance on the left" in text
+        assert "▐X▌ wall.left" in text and "▐ ▌ robot.speed" in text  # ticked or not, in text
         peer.publish(
             peer.frames,
             FeatureFrame(robot="r1", t=1.0, seq=1, values={"wall.left": 1.25, "wall.right": None}),
@@ -380,6 +382,23 @@ def test_features_choice_meters_and_demo_start(bus: tuple[ScriptedPeer, zenoh.Se
         assert peer.commands[0] == FeaturesCommand(
             select=["wall.left", "wall.right", "robot.speed"]
         )
+        # Keys typed faster than the list handles them (a real terminal delivers a burst
+        # at once) toggle the option each key was on, not the one highlighted last.
+        listing.focus()
+        listing.highlighted = 0  # type: ignore[attr-defined]
+        listing.action_select()  # type: ignore[attr-defined]
+        listing.action_cursor_down()  # type: ignore[attr-defined]
+        listing.action_select()  # type: ignore[attr-defined]
+        await until(pilot, lambda: len(peer.commands) == 2, "the second selection")
+        assert peer.commands[1] == FeaturesCommand(select=["robot.speed"])
+        listing.action_select()  # type: ignore[attr-defined]
+        listing.action_cursor_up()  # type: ignore[attr-defined]
+        listing.action_select()  # type: ignore[attr-defined]
+        await until(pilot, lambda: len(peer.commands) == 3, "the third selection")
+        assert peer.commands[2] == FeaturesCommand(
+            select=["wall.left", "wall.right", "robot.speed"]
+        )
+        app.part(MapView).focus()
         await pilot.press("t")
         await until(pilot, lambda: app.recording == "demo-7", "the demonstration")
         assert peer.commands[-1] == DemoCommand(

@@ -8,13 +8,14 @@ in :mod:`tui.teaching`; this module wires the screen to the bus.
 from __future__ import annotations
 
 import threading
-from typing import ClassVar
+from typing import ClassVar, TypeVar
 
 import zenoh
 from textual import work
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
+from textual.widget import Widget
 from textual.widgets import Footer
 from textual.worker import get_current_worker
 
@@ -50,6 +51,8 @@ from tui.widgets.help import HelpScreen
 from tui.widgets.map import MapView
 from tui.widgets.meters import FeatureMeters
 from tui.widgets.status import MessageLine, StatusBar
+
+W = TypeVar("W", bound=Widget)
 
 #: Seconds after start before a missing robot is reported (liveliness history is quick).
 ROBOT_GRACE = 1.5
@@ -103,6 +106,7 @@ class ApprenticeConsole(App[None]):
         self._robot_alive = threading.Event()
         self._leaving = threading.Event()
         self._last_state: RobotState | None = None
+        self._parts: dict[type[Widget], Widget] = {}
 
     def compose(self) -> ComposeResult:
         yield StatusBar(id="status")
@@ -119,15 +123,18 @@ class ApprenticeConsole(App[None]):
 
     def on_mount(self) -> None:
         """Join the bus, start polling high-rate data, and say what we wait for."""
+        for kind in (StatusBar, MapView, FeatureMeters, GripperPanel, DemoPanel, BoundaryLog):
+            self.part(kind)
+        self.part(MessageLine)
         robot = self.config.robot
-        self.query_one(StatusBar).robot = robot
-        map_view = self.query_one(MapView)
+        self.part(StatusBar).robot = robot
+        map_view = self.part(MapView)
         map_view.border_title = f"Map · {robot}"
         map_view.waiting = f"Looking for robot '{robot}' on the bus..."
-        self.query_one(FeatureMeters).border_title = "Feature meters"
-        self.query_one(GripperPanel).border_title = "Gripper · keys o k u d"
-        self.query_one(DemoPanel).border_title = "Salient features"
-        self.query_one(BoundaryLog).border_title = "Boundaries"
+        self.part(FeatureMeters).border_title = "Feature meters"
+        self.part(GripperPanel).border_title = "Gripper · keys o k u d"
+        self.part(DemoPanel).border_title = "Salient features"
+        self.part(BoundaryLog).border_title = "Boundaries"
         self.bus.start()
         self.set_interval(1.0 / self.config.refresh_hz, self.poll_bus, name="poll-bus")
         self.set_timer(ROBOT_GRACE, self._report_missing_robot)
@@ -145,18 +152,18 @@ class ApprenticeConsole(App[None]):
     def poll_bus(self) -> None:
         """Redraw from the newest state and frame; extend the driven path."""
         snap = self.bus.take()
-        map_view = self.query_one(MapView)
+        map_view = self.part(MapView)
         if snap.poses:
             map_view.add_poses(snap.poses)
         state = snap.state
         if state is not None and state is not self._last_state:
             previous, self._last_state = self._last_state, state
             map_view.state = state
-            self.query_one(StatusBar).state = state
-            self.query_one(GripperPanel).gripper = state.gripper
+            self.part(StatusBar).state = state
+            self.part(GripperPanel).gripper = state.gripper
             if previous is not None and previous.gripper.holding != state.gripper.holding:
                 self.fetch_map()  # a box was picked or placed: the map has it somewhere else
-        meters = self.query_one(FeatureMeters)
+        meters = self.part(FeatureMeters)
         if snap.frame is not None and snap.frame is not meters.frame:
             meters.frame = snap.frame
 
@@ -169,7 +176,7 @@ class ApprenticeConsole(App[None]):
             self.services.add(event.service)
         else:
             self.services.discard(event.service)
-        self.query_one(StatusBar).services = frozenset(self.services)
+        self.part(StatusBar).services = frozenset(self.services)
         if event.service != "robot":
             if was and not event.alive and event.service in {"features", "segmenter"}:
                 self.say(f"the {event.service} service went away", "warning")
@@ -190,7 +197,7 @@ class ApprenticeConsole(App[None]):
                 f"The robot service '{robot}' is not running: waiting for it.\n"
                 f"Start it with: apprentice robot --robot {robot}"
             )
-            self.query_one(MapView).waiting = text
+            self.part(MapView).waiting = text
             self.say(f"robot '{robot}' is not running: waiting for it", "warning")
 
     @work(thread=True, exclusive=True, group="map", exit_on_error=False)
@@ -213,7 +220,7 @@ class ApprenticeConsole(App[None]):
         """Show the world the robot lives in."""
         first = self.world is None or self.world.world != event.world.world
         self.world = event.world
-        map_view = self.query_one(MapView)
+        map_view = self.part(MapView)
         map_view.world = event.world
         map_view.border_title = f"Map · {event.world.robot} · {event.world.world}"
         if first:
@@ -223,21 +230,21 @@ class ApprenticeConsole(App[None]):
 
     def on_specs_received(self, event: SpecsReceived) -> None:
         """The feature registry (and current selection) arrived or changed."""
-        self.query_one(DemoPanel).show_specs(event.specs)
-        self.query_one(FeatureMeters).specs = tuple(event.specs.selected)
+        self.part(DemoPanel).show_specs(event.specs)
+        self.part(FeatureMeters).specs = tuple(event.specs.selected)
         if event.specs.demo is not None and self.recording is None:
             self.set_recording(event.specs.demo)
 
     def on_demo_event_received(self, event: DemoEventReceived) -> None:
         """A demonstration started, ended or was summarised."""
         demo = event.event
-        log = self.query_one(BoundaryLog)
+        log = self.part(BoundaryLog)
         if not log.add_event(demo):
             return
         if isinstance(demo, DemoStarted):
             self.set_recording(demo.demo)
-            self.query_one(MapView).restart_path(demo.t)
-            self.query_one(FeatureMeters).specs = tuple(demo.features)
+            self.part(MapView).restart_path(demo.t)
+            self.part(FeatureMeters).specs = tuple(demo.features)
             self.say(f"recording demonstration {demo.demo}: drive the robot to teach")
         elif isinstance(demo, DemoEnded):
             if self.recording == demo.demo:
@@ -251,9 +258,9 @@ class ApprenticeConsole(App[None]):
     def on_boundary_received(self, event: BoundaryReceived) -> None:
         """Log a new boundary and mark it on the map where the robot was."""
         boundary = event.boundary
-        if not self.query_one(BoundaryLog).add_boundary(boundary):
+        if not self.part(BoundaryLog).add_boundary(boundary):
             return
-        self.query_one(MapView).mark_boundary(boundary.index, boundary.t)
+        self.part(MapView).mark_boundary(boundary.index, boundary.t)
         features = ", ".join(boundary.features)
         self.say(f"boundary #{boundary.index} at {boundary.t:.1f} s ({features})")
 
@@ -264,12 +271,25 @@ class ApprenticeConsole(App[None]):
     def set_recording(self, demo: str | None) -> None:
         """Show whether a demonstration is being recorded (and which)."""
         self.recording = demo
-        self.query_one(DemoPanel).recording = demo
-        self.query_one(StatusBar).recording = demo
+        self.part(DemoPanel).recording = demo
+        self.part(StatusBar).recording = demo
 
-    def say(self, text: str, severity: str = "information") -> None:
-        """Put ``text`` on the message line (refusals also pop up as notifications)."""
-        self.query_one(MessageLine).show(text, severity)
+    def say(self, text: str, severity: str = "information", *, mine: bool = False) -> None:
+        """Put ``text`` on the message line. Background news does not hide a fresh
+        refusal; answers to the teacher's own action (``mine``) always show."""
+        line = self.part(MessageLine)
+        if mine:
+            line.show(text, severity, force=True)
+        else:
+            line.show(text, severity)
+
+    def part(self, kind: type[W]) -> W:
+        """The console's widget of type ``kind``, even while a dialog is on top or the
+        screen is being torn down (a bus message may still arrive then)."""
+        found = self._parts.get(kind)
+        if found is None:
+            found = self._parts[kind] = self.screen_stack[0].query_one(kind)
+        return found  # type: ignore[return-value]
 
     # --- teacher actions ---------------------------------------------------------------
 
@@ -279,7 +299,7 @@ class ApprenticeConsole(App[None]):
             self.refused(outcome.reason)
             return
         self.bus.send(outcome.name, outcome.command, outcome.label)
-        self.say(f"{outcome.label}: sent...")
+        self.say(f"{outcome.label}: sent...", mine=True)
 
     def refused(self, reason: str, title: str = "Not sent") -> None:
         """Show a refusal where the teacher is looking: message line and a notification."""
@@ -312,9 +332,9 @@ class ApprenticeConsole(App[None]):
         if not reply.accepted:
             self.refused(f"{event.label} refused: {reply.reason}", title="Refused")
             if isinstance(event.command, DemoCommand):
-                self.query_one(BoundaryLog).add_note(f"{event.label} refused: {reply.reason}")
+                self.part(BoundaryLog).add_note(f"{event.label} refused: {reply.reason}")
             return
-        self.say(f"{event.label}: accepted")
+        self.say(f"{event.label}: accepted", mine=True)
         if isinstance(event.command, DemoCommand):
             if event.command.action == "start" and reply.demo:
                 self.set_recording(reply.demo)
@@ -342,9 +362,9 @@ class ApprenticeConsole(App[None]):
     def action_replace(self) -> None:
         """Toggle whether a new waypoint replaces the queue instead of joining it."""
         self.replace_mode = not self.replace_mode
-        self.query_one(StatusBar).replace_mode = self.replace_mode
+        self.part(StatusBar).replace_mode = self.replace_mode
         mode = "replace the queue" if self.replace_mode else "join the queue"
-        self.say(f"new waypoints now {mode} (r toggles)")
+        self.say(f"new waypoints now {mode} (r toggles)", mine=True)
 
     def action_gripper(self, action: GripperAction) -> None:
         """Open, close, lift or lower."""
@@ -352,7 +372,7 @@ class ApprenticeConsole(App[None]):
 
     def action_demo(self) -> None:
         """Start a demonstration with the ticked features, or stop the one running."""
-        chosen = self.query_one(DemoPanel).chosen
+        chosen = self.part(DemoPanel).chosen
         self.perform(self.teaching.demo(self.recording, chosen))
 
     def action_help(self) -> None:

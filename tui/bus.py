@@ -32,6 +32,7 @@ from protocol.messages import (
     RobotState,
     WorldMap,
     decode,
+    encode,
 )
 from protocol.session import request
 from tui.messages import (
@@ -170,6 +171,8 @@ class ConsoleBus:
                 reply = request(self.session, key, command, timeout=self.command_timeout)
             except zenoh.ZError as exc:
                 reply = CommandReply(accepted=False, reason=f"could not send to {key}: {exc}")
+            verdict = "accepted" if reply.accepted else f"refused: {reply.reason}"
+            log.info("%s %s: %s", label, encode(command).decode(), verdict)
             self.post(CommandAnswered(label, command, reply))
 
     # --- Zenoh callbacks: decode, hand over, return -----------------------------------------

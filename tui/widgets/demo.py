@@ -2,18 +2,52 @@
 
 from __future__ import annotations
 
+from rich.segment import Segment
 from textual.app import ComposeResult
 from textual.containers import Vertical
 from textual.message import Message
 from textual.reactive import reactive
+from textual.strip import Strip
 from textual.timer import Timer
-from textual.widgets import Button, SelectionList, Static
+from textual.widgets import Button, OptionList, SelectionList, Static
+from textual.widgets._toggle_button import ToggleButton
 from textual.widgets.selection_list import Selection
 
 from protocol.messages import FeatureSpec, FeatureSpecs
 
 #: Pause after the last toggle before the choice is sent, so a burst of toggles is one command.
 SETTLE_SECONDS = 0.4
+
+
+class FeatureList(SelectionList[str]):
+    """A selection list whose box is empty when unticked, not only a different color,
+    so the choice reads the same on a monochrome terminal or in a text capture.
+
+    It also toggles the option a key was pressed on: the stock list toggles whatever is
+    highlighted when the message is handled, so typing "down space down space" quickly in
+    a real terminal toggled the last option twice instead of two options once.
+    """
+
+    def _on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
+        event.stop()
+        event.prevent_default()  # or SelectionList's own handler toggles the highlight too
+        self.toggle(self.get_option_at_index(event.option_index))
+
+    def render_line(self, y: int) -> Strip:
+        """The stock line, with the ``X`` blanked for an unticked feature."""
+        strip = super().render_line(y)
+        segments = list(strip)
+        index = self.scroll_offset.y + y
+        if (
+            len(segments) > 2
+            and segments[0].text == ToggleButton.BUTTON_LEFT
+            and segments[1].text == ToggleButton.BUTTON_INNER
+            and index < self.option_count
+            and self.get_option_at_index(index).value not in self.selected
+        ):
+            segments[1] = Segment(" ", segments[1].style)
+            return Strip(segments, strip.cell_length)
+        return strip
 
 
 class DemoPanel(Vertical):
@@ -45,7 +79,7 @@ class DemoPanel(Vertical):
         self._settle: Timer | None = None
 
     def compose(self) -> ComposeResult:
-        yield SelectionList[str](id="feature-list", compact=True)
+        yield FeatureList(id="feature-list", compact=True)
         yield Static("Waiting for the feature service...", id="feature-help", markup=False)
         yield Button("Start demonstration  t", id="demo-toggle", variant="success", compact=True)
 

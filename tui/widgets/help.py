@@ -28,7 +28,7 @@ The map
   → ↗ ↑ ...  the robot, pointing where it heads (coloured: holding a box)
   •  planned path     +  pending waypoint     ·  path driven so far
   1 2 3  boundaries, where the robot was when each happened
-  █  wall     O  obstacle     ■  box (red / blue)"""
+  █  wall     O  obstacle     ■  box (red / blue)     ×  keyboard cursor"""
 
 
 class HelpScreen(ModalScreen[None]):

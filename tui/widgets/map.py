@@ -75,6 +75,7 @@ class MapView(Widget, can_focus=True):
         self.track = Track()
         self.track_from = 0.0
         self.marks: list[BoundaryMark] = []
+        self.keyboard = False  # the cursor shows once the arrow keys are used
         self._static: tuple[tuple[int, int, int], Canvas] | None = None
         self._strips: list[Strip] | None = None
 
@@ -128,10 +129,10 @@ class MapView(Widget, can_focus=True):
             paint_path(canvas, frame, planned, "•", "planned")
             paint_waypoints(canvas, frame, state.waypoints)
         paint_boundaries(canvas, frame, self.marks)
-        if self.cursor is not None and self.has_focus:
+        if self.cursor is not None and self.has_focus and self.keyboard:
             col, row = self.cursor
             glyph = canvas.rows[row][col][0] if frame.contains_cell(col, row) else " "
-            canvas.put(col, row, glyph if glyph.strip() else "+", "cursor")
+            canvas.put(col, row, glyph if glyph.strip() else "×", "cursor")
         if state is not None:
             paint_robot(canvas, frame, state)
         return canvas
@@ -220,6 +221,7 @@ class MapView(Widget, can_focus=True):
         offset = event.get_content_offset(self)
         if offset is None:
             return  # on the border
+        self.keyboard = False
         self.cursor = (offset.x, offset.y)
         self._pick(offset.x, offset.y)
 
@@ -240,6 +242,7 @@ class MapView(Widget, can_focus=True):
             state = self.state
             start = frame.cell(state.pose.x, state.pose.y) if state else (0, 0)
             self.cursor = start
+        self.keyboard = True
         col, row = self.cursor
         col = min(max(col + dx, 0), frame.width - 1)
         row = min(max(row + dy, 0), frame.height - 1)

@@ -9,21 +9,39 @@ from textual.widget import Widget
 from protocol.messages import FeatureFrame, FeatureSpec
 
 
-def meter_line(spec: FeatureSpec, value: float | None, width: int, name_width: int) -> Text:
-    """``name ███░░░ 1.23 m`` fitted to ``width`` cells; ``no data`` for a null value."""
+def reading(spec: FeatureSpec, value: float | None) -> str:
+    """``1.23 m``, or ``no data`` for a null value."""
+    if value is None:
+        return "no data"
+    if abs(value) < 0.005:
+        value = 0.0  # no "-0.00"
+    return f"{value:.2f} {spec.unit}".rstrip()
+
+
+def meter_line(
+    spec: FeatureSpec,
+    value: float | None,
+    width: int,
+    name_width: int,
+    reading_width: int = 0,
+) -> Text:
+    """``name ███░░░ 1.23 m`` fitted to ``width`` cells; ``no data`` for a null value.
+
+    ``reading_width`` right-aligns the reading so the bars of several meters line up.
+    """
     name = spec.name[:name_width].ljust(name_width)
-    reading = "no data" if value is None else f"{value:.2f} {spec.unit}".rstrip()
-    bar_width = max(width - name_width - len(reading) - 2, 3)
+    text = reading(spec, value).rjust(reading_width)
+    bar_width = max(width - name_width - len(text) - 2, 3)
     line = Text(name + " ", style="bold" if value is not None else "dim")
     if value is None:
         line.append("·" * bar_width, style="grey35")
-        line.append(" " + reading, style="dim italic")
+        line.append(" " + text, style="dim italic")
         return line
     fraction = min(max((value - spec.low) / (spec.high - spec.low), 0.0), 1.0)
     filled = round(fraction * bar_width)
     line.append("█" * filled, style="green3")
     line.append("░" * (bar_width - filled), style="grey35")
-    line.append(" " + reading)
+    line.append(" " + text)
     return line
 
 
@@ -42,7 +60,8 @@ class FeatureMeters(Widget):
         if not self.specs:
             return Text("no features selected yet", style="dim")
         width = max(self.size.width, 20)
-        name_width = min(max(len(s.name) for s in self.specs), 14)
+        name_width = min(max(len(s.name) for s in self.specs), 15)
         values = self.frame.values if self.frame is not None else {}
-        lines = [meter_line(s, values.get(s.name), width, name_width) for s in self.specs]
+        read = max(len(reading(s, values.get(s.name))) for s in self.specs)
+        lines = [meter_line(s, values.get(s.name), width, name_width, read) for s in self.specs]
         return Text("\n").join(lines)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 from rich.text import Text
 from textual.reactive import reactive
 from textual.widget import Widget
@@ -11,14 +13,18 @@ from protocol.messages import RobotState
 #: Services the teacher needs; others (the mirror) show only while they are up.
 REQUIRED = ("robot", "features", "segmenter")
 
+#: A refusal or warning stays on the message line at least this long (seconds) against
+#: routine news, so a boundary arriving a moment later does not hide why a click failed.
+STICKY_SECONDS = 6.0
+_RANK = {"information": 0, "warning": 1, "error": 2}
+
 
 def nav_text(state: RobotState | None) -> str:
     """``driving, 2 waypoints`` / ``idle`` / ``blocked``."""
     if state is None:
         return "no state"
     n = len(state.waypoints)
-    queued = f", {n} waypoint{'s' if n != 1 else ''}" if n else ""
-    return f"{state.nav}{queued}"
+    return f"{state.nav} ({n} wp)" if n else state.nav
 
 
 class StatusBar(Widget):
@@ -41,6 +47,9 @@ class StatusBar(Widget):
             up = name in self.services
             text.append(f" {name}", style="" if up else "dim")
             text.append("●" if up else "○", style="green3" if up else "red1")
+        if self.recording:  # before the rest: it must not be cut off on a narrow terminal
+            text.append(" │ ", style="dim")
+            text.append(f"● REC {self.recording}", style="bold red1")
         state = self.state
         text.append(" │ ", style="dim")
         text.append(f"t {state.t:.1f} s" if state is not None else "t --")
@@ -49,9 +58,7 @@ class StatusBar(Widget):
         if self.replace_mode:
             text.append(" │ ", style="dim")
             text.append("REPLACE", style="bold magenta")
-        if self.recording:
-            text.append(" │ ", style="dim")
-            text.append(f"● REC {self.recording}", style="bold red1")
+        text.no_wrap, text.overflow = True, "ellipsis"
         return text
 
 
@@ -65,9 +72,20 @@ class MessageLine(Widget):
     message: reactive[str] = reactive("")
     severity: reactive[str] = reactive("information")
 
-    def show(self, message: str, severity: str = "information") -> None:
-        """Replace the message line (``severity`` is information, warning or error)."""
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self._shown_at = -STICKY_SECONDS
+
+    def show(self, message: str, severity: str = "information", *, force: bool = False) -> bool:
+        """Show ``message`` (``severity``: information, warning or error) unless a graver
+        one is still fresh and this is not ``force``d; True when it was shown."""
+        now = time.monotonic()
+        fresh = now - self._shown_at < STICKY_SECONDS
+        if not force and fresh and _RANK.get(severity, 0) < _RANK.get(self.severity, 0):
+            return False
         self.message, self.severity = message, severity
+        self._shown_at = now
+        return True
 
     def render(self) -> Text:
         """The message with a marker for its severity."""

@@ -1,0 +1,217 @@
+"""The console against the REAL robot, feature and segmenter services (threads, own peers).
+
+The robot runs ``--max-speed`` in the single-room world, so a waypoint is driven in a
+fraction of the wall time it takes in real time and the scripted drive is deterministic.
+The console is driven only as a teacher would: clicks, buttons and keys.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import threading
+import time
+from collections.abc import Awaitable, Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+import zenoh
+
+from tui.app import ApprenticeConsole, create_app
+from tui.capture import screen_text
+from tui.config import ConsoleConfig
+from tui.widgets.boundaries import BoundaryLog
+from tui.widgets.map import MapView
+from tui.widgets.meters import FeatureMeters
+
+robot_service = pytest.importorskip("services.robot.service")
+robot_config = pytest.importorskip("services.robot.config")
+features_service = pytest.importorskip("services.features.service")
+segmenter_service = pytest.importorskip("services.segmenter.service")
+
+HALLWAY_Y = 1.8  # single-room: the hallway's centre line
+
+
+@pytest.fixture
+def console_session(peers: Callable[[], zenoh.Session], tmp_path: Path) -> Iterator[zenoh.Session]:
+    """Robot (max speed), features and segmenter running in threads; yields the console's peer."""
+    robot, features, segmenter, console = peers(), peers(), peers(), peers()
+    stop = threading.Event()
+    errors: list[BaseException] = []
+
+    def guarded(target: Callable[..., None], *args: Any) -> threading.Thread:
+        def go() -> None:
+            try:
+                target(*args)
+            except BaseException as exc:  # surfaced by the fixture, not lost in a thread
+                errors.append(exc)
+
+        return threading.Thread(target=go)
+
+    threads = [
+        guarded(
+            robot_service.run,
+            robot,
+            robot_config.RobotConfig(world="single-room", max_speed=True, seed=5),
+            stop,
+        ),
+        guarded(
+            features_service.run,
+            features,
+            features_service.FeaturesConfig(log_dir=tmp_path, map_retry=0.2),
+            stop,
+        ),
+        guarded(
+            segmenter_service.run,
+            segmenter,
+            segmenter_service.SegmenterConfig(end_grace=0.5),
+            stop,
+        ),
+    ]
+    for thread in threads:
+        thread.start()
+    try:
+        yield console
+    finally:
+        stop.set()
+        for thread in threads:
+            thread.join(timeout=20)
+        assert not any(t.is_alive() for t in threads), "a service did not stop"
+        assert not errors, errors
+
+
+def run_console(
+    session: zenoh.Session, script: Callable[[Any, ApprenticeConsole], Awaitable[None]]
+) -> None:
+    """Run the console at 80x24 and drive it with ``script(pilot, app)``."""
+    app = create_app(ConsoleConfig(robot="r1", map_retry=0.2), session)
+
+    async def main() -> None:
+        async with app.run_test(size=(80, 24)) as pilot:
+            await script(pilot, app)
+
+    asyncio.run(main())
+
+
+async def until(pilot: Any, predicate: Callable[[], Any], what: str, timeout: float = 30.0) -> Any:
+    """Let the app run until ``predicate()`` is true (or fail naming ``what``)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        result = predicate()
+        if result:
+            return result
+        await pilot.pause(0.05)
+    raise AssertionError(f"timed out waiting for {what}\n{screen_text(pilot.app)}")
+
+
+async def ready(pilot: Any, app: ApprenticeConsole) -> MapView:
+    """Wait for every service, the map and the robot's first state."""
+    await until(pilot, lambda: {"robot", "features", "segmenter"} <= app.services, "three services")
+    map_view = app.query_one(MapView)
+    await until(pilot, lambda: map_view.frame is not None and map_view.state, "map and state")
+    # The meters grow once the feature specs arrive, and the map shrinks to make room:
+    # wait for that before computing where to click.
+    await until(pilot, lambda: app.query_one(FeatureMeters).specs, "the feature meters")
+    await pilot.pause(0.2)
+    return map_view
+
+
+def robot_cell(map_view: MapView) -> tuple[int, int]:
+    frame, state = map_view.frame, map_view.state
+    assert frame is not None and state is not None
+    return frame.cell(state.pose.x, state.pose.y)
+
+
+def test_clicking_the_map_drives_the_robot_there(console_session: zenoh.Session) -> None:
+    async def script(pilot: Any, app: ApprenticeConsole) -> None:
+        map_view = await ready(pilot, app)
+        frame = map_view.frame
+        assert frame is not None
+        start = robot_cell(map_view)
+        col, row = frame.cell(3.5, HALLWAY_Y)
+        assert (col, row) != start
+        await pilot.click(MapView, offset=(col + 1, row + 1))  # +1: the map's border
+        target = frame.point(col, row)
+        await until(pilot, lambda: "accepted" in app.query_one("#message").message, "reply")  # type: ignore[attr-defined]
+
+        def arrived() -> bool:
+            s = map_view.state
+            assert s is not None
+            near = math.hypot(s.pose.x - target.x, s.pose.y - target.y) < 0.3
+            return near and s.nav == "idle" and not s.waypoints
+
+        await until(pilot, arrived, "the robot to reach the clicked spot")
+        await pilot.pause(0.2)
+        canvas = map_view.canvas()
+        assert canvas is not None
+        end = robot_cell(map_view)
+        assert abs(end[0] - col) <= 1 and abs(end[1] - row) <= 1
+        assert canvas.rows[end[1]][end[0]][1] == "robot"  # the marker moved with it
+        assert canvas.rows[start[1]][start[0]][1] != "robot"
+        assert len(map_view.track.since(0.0)) > 10  # and left a driven path behind
+
+    run_console(console_session, script)
+
+
+def test_gripper_buttons_change_the_gripper_state(console_session: zenoh.Session) -> None:
+    async def script(pilot: Any, app: ApprenticeConsole) -> None:
+        map_view = await ready(pilot, app)
+
+        def gripper() -> Any:
+            assert map_view.state is not None
+            return map_view.state.gripper
+
+        assert gripper().open and not gripper().raised
+        await pilot.click("#gripper-close")
+        await until(pilot, lambda: not gripper().open, "the gripper to close")
+        await pilot.click("#gripper-lift")
+        await until(pilot, lambda: gripper().raised, "the gripper to lift")
+        await until(pilot, lambda: "closed · raised" in screen_text(app), "the state line")
+        await pilot.click("#gripper-lower")
+        await pilot.click("#gripper-open")
+        await until(pilot, lambda: gripper().open and not gripper().raised, "open and lowered")
+
+    run_console(console_session, script)
+
+
+def test_a_short_demonstration_logs_a_boundary_and_its_summary(
+    console_session: zenoh.Session,
+) -> None:
+    async def script(pilot: Any, app: ApprenticeConsole) -> None:
+        map_view = await ready(pilot, app)
+        listing = app.query_one("#feature-list")
+        await until(pilot, lambda: listing.option_count >= 6, "the feature registry")  # type: ignore[attr-defined]
+        # The paper's choice for this room: the walls on either side, nothing else.
+        for index, name in enumerate(listing.options):  # type: ignore[attr-defined]
+            wanted = name.value in ("wall.left", "wall.right")
+            if wanted != (name.value in listing.selected):  # type: ignore[attr-defined]
+                await pilot.click("#feature-list", offset=(2, index))
+        await until(
+            pilot,
+            lambda: [s.name for s in app.query_one("#meters").specs] == ["wall.left", "wall.right"],  # type: ignore[attr-defined]
+            "the service to compute just the two walls",
+        )
+        await pilot.press("t")
+        await until(pilot, lambda: app.recording, "the demonstration to start")
+        # The zigzag's opening, typed as a teacher would: out of the hallway, then north.
+        for where in ("3.8 1.8", "7.4 1.8", "7.4 6.2"):
+            await pilot.press("g", *where, "enter")
+        log = app.query_one(BoundaryLog)
+
+        def done() -> bool:
+            s = map_view.state
+            assert s is not None
+            return s.pose.y > 5.8 and s.nav == "idle" and not s.tasks_pending
+
+        await until(pilot, done, "the scripted drive", timeout=60)
+        await pilot.press("t")
+        await until(pilot, lambda: log.summarised, "the segment summary", timeout=30)
+        boundaries = [line for line in log.entries if line.startswith("#")]
+        assert boundaries, log.entries
+        assert boundaries[0].startswith("#1 ") and "wall." in boundaries[0]
+        assert any(line.startswith("Summary of") for line in log.entries)
+        assert map_view.marks and map_view.marks[0].index == 1  # numbered on the map
+        assert app.recording is None
+
+    run_console(console_session, script)
