@@ -24,6 +24,7 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from urllib.parse import quote
 
 import zenoh
 
@@ -101,6 +102,13 @@ class UpConfig:
         match = _ENDPOINT_RE.match(self.listen)
         assert match is not None
         return "0.0.0.0" if match["host"] in _WILDCARD_HOSTS else match["host"].strip("[]")
+
+    @property
+    def viewer_url(self) -> str:
+        """The web viewer's address, should the mirror's own announcement not be seen."""
+        host = "127.0.0.1" if self.bind == "0.0.0.0" else self.bind
+        grpc = quote(f"rerun+http://{host}:{self.grpc_port}/proxy", safe=":/")
+        return f"http://{host}:{self.web_port}/?url={grpc}"
 
     def service_argv(self, service: str, start: int) -> list[str]:
         """``apprentice <service> ...`` arguments of the ``start``-th start of ``service``."""
@@ -181,7 +189,7 @@ def banner(config: UpConfig, viewer_url: str | None) -> str:
         f"  watch:    apprentice watch {join}",
     ]
     if config.serve:
-        lines.append(f"  viewer:   {viewer_url or 'not announced by the mirror (see its log)'}")
+        lines.append(f"  viewer:   {viewer_url or config.viewer_url}")
     lines += [
         f"  logs:     {config.out / 'logs'} (feature logs), "
         f"{config.out / 'recordings'} (Rerun recordings)",
@@ -368,7 +376,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     # A router, not a peer: it routes between its clients (see the module docstring).
     # ZenohOptions.mode only offers what services may be; extra entries override it.
     options = ZenohOptions(listen=(config.listen,), multicast=False, extra={"mode": "router"})
-    with open_session(options) as session:
+    try:
+        session = open_session(options)
+    except ApprenticeError as exc:
+        raise ApprenticeError(
+            f"{exc}\n(is another 'apprentice up' or a Zenoh router using {config.listen}? "
+            "choose another endpoint with --listen)"
+        ) from None
+    with session:
         return run(session, config, stop)
 
 

@@ -52,7 +52,9 @@ def test_a_wildcard_listen_is_joined_on_loopback_and_serves_the_viewer_to_all() 
     assert config.bind == "0.0.0.0"
     mirror = config.service_argv("mirror", 0)
     assert mirror[mirror.index("--bind") + 1] == "0.0.0.0"
-    assert "tcp/127.0.0.1:7600" in banner(config, None)
+    text = banner(config, None)
+    assert "tcp/127.0.0.1:7600" in text
+    assert "viewer:   http://127.0.0.1:9090/?url=rerun%2Bhttp://127.0.0.1:9876/proxy" in text
 
 
 def test_service_arguments_follow_the_options() -> None:
