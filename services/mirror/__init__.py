@@ -3,6 +3,7 @@
 Modules: :mod:`~services.mirror.service` (``run(session, config, stop)``, the Zenoh side),
 :mod:`~services.mirror.cli` (``main(argv)``), :mod:`~services.mirror.core` (``Mirror``:
 messages to scenes), :mod:`~services.mirror.scene` (what is drawn for one robot),
+:mod:`~services.mirror.squares` (boundary squares on the path),
 :mod:`~services.mirror.drawing` (geometry), :mod:`~services.mirror.blueprint` (layout),
 :mod:`~services.mirror.outputs` (file, served, connected or spawned viewer),
 :mod:`~services.mirror.readback` (read a ``.rrd`` back, for tests and tools).

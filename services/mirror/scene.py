@@ -2,9 +2,9 @@
 
 :class:`RobotScene` keeps the little state drawing needs: the poses seen (a boundary
 is drawn where the robot was at the boundary's time, which lies seconds in the past
-when the boundary arrives), each feature's recent values (to put candidate and
-boundary markers on its series), and each demonstration's boundaries (re-logged as one
-set, so the map at any time shows the squares of the boundaries up to that time).
+when the boundary arrives: see :mod:`services.mirror.squares`), and each feature's
+recent values (to put candidate and boundary markers on its series once the frames of
+their time have arrived).
 """
 
 from __future__ import annotations
@@ -34,13 +34,12 @@ from protocol.messages import (
 from services.mirror import drawing
 from services.mirror.history import PoseHistory, SeriesHistory
 from services.mirror.paths import TIMELINE, RobotPaths
+from services.mirror.squares import BoundarySquares
 
 log = logging.getLogger("apprentice.mirror")
 
 #: How far (s) a marker may sit from the nearest valid feature value it is drawn at.
 VALUE_GAP = 1.0
-#: How far (s) outside the poses seen a boundary may be and still be drawn at the nearest.
-POSE_GAP = 1.0
 #: How far (s) the pose used for a scan or detections may be from their time.
 SENSOR_POSE_GAP = 0.1
 #: The path gets a new segment once the robot moved this far (m): fine enough to see,
@@ -55,13 +54,6 @@ class _SeriesMark:
     t: float
     feature: str | None
     boundary: bool
-
-
-@dataclass
-class _BoundaryMark:
-    boundary: Boundary
-    xy: tuple[float, float] | None = None
-    settled: bool = False  # placed, or given up on (no pose near its time)
 
 
 class RobotScene:
@@ -95,8 +87,7 @@ class RobotScene:
         self._gripper_since: float | None = None  # time the gripper took its last state
         self._demos_started: set[str] = set()
         self._frames: dict[str | None, int] = {}
-        self._boundaries: dict[str, dict[int, _BoundaryMark]] = {}
-        self._unsettled = 0  # boundaries waiting for a pose: states skip the search when 0
+        self._squares = BoundarySquares(recording, self.paths.boundaries, robot)
 
     # --- helpers -----------------------------------------------------------------------------
 
@@ -208,7 +199,7 @@ class RobotScene:
         if state.gripper != self._gripper:
             self._draw_gripper(t, state.gripper)
         self._gripper_t = t
-        self._place_pending(final=False)
+        self._squares.place(self._poses, final=False)
 
     def _draw_gripper(self, t: float, g: GripperState) -> None:
         """Steps of the gripper series (the old value held until now), and a text line."""
@@ -311,28 +302,8 @@ class RobotScene:
 
     def on_boundary(self, boundary: Boundary) -> None:
         """Log the event, mark every feature series, and draw the square once placed."""
-        marks = self._boundaries.setdefault(boundary.demo, {})
-        old = marks.get(boundary.index)
-        if old is not None and old.boundary == boundary:
-            log.debug(
-                "boundary %d of demo %s again (history and live overlap): ignored",
-                boundary.index,
-                boundary.demo,
-            )
+        if not self._squares.add(boundary):
             return
-        if old is not None:
-            log.warning(
-                "boundary %d of demo %s changed from t=%.2f to t=%.2f: redrawn",
-                boundary.index,
-                boundary.demo,
-                old.boundary.t,
-                boundary.t,
-            )
-        if old is None or old.settled:
-            self._unsettled += 1
-        marks[boundary.index] = _BoundaryMark(boundary)
-        if old is not None and old.xy is not None:
-            self._draw_squares(marks, since=old.boundary.t)  # take the old square away
         b = boundary
         self._event(
             b.t,
@@ -350,52 +321,7 @@ class RobotScene:
         self.counts["boundaries"] += 1
         self._series_marks.append(_SeriesMark(b.t, None, boundary=True))
         self._draw_series_marks(final=False)
-        self._place_pending(final=False)
-
-    def _place_pending(self, *, final: bool) -> None:
-        """Place boundaries whose time the poses now cover; redraw each affected demo."""
-        if not self._unsettled:
-            return
-        last = self._poses.last_t
-        for demo, marks in self._boundaries.items():
-            changed: float | None = None
-            for mark in marks.values():
-                if mark.settled:
-                    continue
-                t = mark.boundary.t
-                xy = self._poses.at(t)
-                if xy is None and (final or (last is not None and t < (self._poses.first_t or 0))):
-                    near = self._poses.nearest(t, POSE_GAP)
-                    xy = None if near is None else near[:2]
-                    if xy is None:
-                        mark.settled = True
-                        self._unsettled -= 1
-                        log.warning(
-                            "boundary %d of demo %s at t=%.2f s: the mirror saw no pose of "
-                            "robot %s near that time, so it is not drawn on the map",
-                            mark.boundary.index,
-                            demo,
-                            t,
-                            self.robot,
-                        )
-                        continue
-                if xy is None:
-                    continue  # the robot's state for that time has not arrived yet
-                mark.xy, mark.settled = xy, True
-                self._unsettled -= 1
-                changed = t if changed is None else min(changed, t)
-            if changed is not None:
-                self._draw_squares(marks, since=changed)
-
-    def _draw_squares(self, marks: dict[int, _BoundaryMark], *, since: float) -> None:
-        """From ``since`` on, at each placed boundary's time, the squares up to that time."""
-        placed = sorted(
-            (m.boundary.t, m.boundary.index, m.xy) for m in marks.values() if m.xy is not None
-        )
-        for t in sorted({since} | {tb for tb, _, _ in placed if tb >= since}):
-            squares = [(index, xy[0], xy[1]) for tb, index, xy in placed if tb <= t]
-            self._at(t)
-            self.rec.log(self.paths.boundaries, drawing.boundary_squares(squares))
+        self._squares.place(self._poses, final=False)
 
     # --- demonstration lifecycle -------------------------------------------------------------
 
@@ -419,7 +345,7 @@ class RobotScene:
     def on_demo_ended(self, ended: DemoEnded) -> None:
         """Log the end of a demonstration (its last boundaries may still follow)."""
         self.counts["demo events"] += 1
-        count = len(self._boundaries.get(ended.demo, {}))
+        count = self._squares.count(ended.demo)
         self._event(
             ended.t,
             f"demo {ended.demo} ended at t={ended.t:.2f} s after {ended.frames} frames, "
@@ -455,4 +381,4 @@ class RobotScene:
     def finish(self) -> None:
         """Place every boundary and marker still waiting (the mirror is stopping)."""
         self._draw_series_marks(final=True)
-        self._place_pending(final=True)
+        self._squares.place(self._poses, final=True)

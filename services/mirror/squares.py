@@ -1,0 +1,123 @@
+"""Boundaries as numbered black hollow squares on the path (the paper's Figure 1).
+
+A boundary arrives seconds after its time ``t``, and its robot state may arrive later
+still (each key has its own callback thread), so :class:`BoundarySquares` keeps each
+boundary until the poses cover ``t`` and then draws it where the robot was. At the time
+of each boundary it logs the set of that demonstration's squares up to that time, so a
+viewer at any time cursor shows exactly the boundaries found up to then.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import rerun as rr
+
+from protocol.messages import Boundary
+from services.mirror import drawing
+from services.mirror.history import PoseHistory
+from services.mirror.paths import TIMELINE
+
+log = logging.getLogger("apprentice.mirror")
+
+#: How far (s) outside the poses seen a boundary may be and still be drawn at the nearest.
+POSE_GAP = 1.0
+
+
+@dataclass
+class _Square:
+    boundary: Boundary
+    xy: tuple[float, float] | None = None
+    settled: bool = False  # placed, or given up on (no pose near its time)
+
+
+class BoundarySquares:
+    """The squares of one robot's demonstrations, logged to ``entity``."""
+
+    def __init__(self, recording: rr.RecordingStream, entity: str, robot: str) -> None:
+        self.rec = recording
+        self.entity = entity
+        self.robot = robot
+        self._demos: dict[str, dict[int, _Square]] = {}
+        self._unsettled = 0  # squares waiting for a pose: place() returns at once when 0
+
+    def count(self, demo: str) -> int:
+        """How many boundaries of ``demo`` have arrived."""
+        return len(self._demos.get(demo, {}))
+
+    def add(self, boundary: Boundary) -> bool:
+        """Keep ``boundary`` for placing; False when it is one already kept (a duplicate)."""
+        squares = self._demos.setdefault(boundary.demo, {})
+        old = squares.get(boundary.index)
+        if old is not None and old.boundary == boundary:
+            log.debug(
+                "boundary %d of demo %s again (history and live overlap): ignored",
+                boundary.index,
+                boundary.demo,
+            )
+            return False
+        if old is not None:
+            log.warning(
+                "boundary %d of demo %s changed from t=%.2f to t=%.2f: redrawn",
+                boundary.index,
+                boundary.demo,
+                old.boundary.t,
+                boundary.t,
+            )
+        if old is None or old.settled:
+            self._unsettled += 1
+        squares[boundary.index] = _Square(boundary)
+        if old is not None and old.xy is not None:
+            self._draw(squares, since=old.boundary.t)  # take the old square away
+        return True
+
+    def place(self, poses: PoseHistory, *, final: bool) -> None:
+        """Place the squares whose time ``poses`` now cover; redraw each affected demo.
+
+        A boundary before the first pose (the mirror joined late) is drawn at the nearest
+        pose within ``POSE_GAP`` or not at all; ``final`` (the mirror is stopping) does
+        the same for boundaries after the last pose.
+        """
+        if not self._unsettled:
+            return
+        first, last = poses.first_t, poses.last_t
+        for demo, squares in self._demos.items():
+            changed: float | None = None
+            for square in squares.values():
+                if square.settled:
+                    continue
+                t = square.boundary.t
+                xy = poses.at(t)
+                if xy is None and (final or (last is not None and first is not None and t < first)):
+                    near = poses.nearest(t, POSE_GAP)
+                    xy = None if near is None else near[:2]
+                    if xy is None:
+                        square.settled = True
+                        self._unsettled -= 1
+                        log.warning(
+                            "boundary %d of demo %s at t=%.2f s: the mirror saw no pose of "
+                            "robot %s near that time, so it is not drawn on the map",
+                            square.boundary.index,
+                            demo,
+                            t,
+                            self.robot,
+                        )
+                        continue
+                if xy is None:
+                    continue  # the robot's state for that time has not arrived yet
+                square.xy, square.settled = xy, True
+                self._unsettled -= 1
+                changed = t if changed is None else min(changed, t)
+            if changed is not None:
+                self._draw(squares, since=changed)
+
+    def _draw(self, squares: dict[int, _Square], *, since: float) -> None:
+        """From ``since`` on, at each placed boundary's time, the squares up to that time."""
+        placed = sorted(
+            (s.boundary.t, s.boundary.index, s.xy) for s in squares.values() if s.xy is not None
+        )
+        for t in sorted({since} | {tb for tb, _, _ in placed if tb >= since}):
+            drawn = [(index, xy[0], xy[1]) for tb, index, xy in placed if tb <= t]
+            self.rec.set_time(TIMELINE, duration=t)
+            self.rec.log(self.entity, drawing.boundary_squares(drawn))
