@@ -220,7 +220,7 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     policy = RestartPolicy(max_restarts=config.max_restarts, grace=config.grace)
     supervisor = Supervisor(specs, policy, output)
     presence = Presence(session, config.robot)
-    log.info("bus listening on %s; starting %s", config.listen, ", ".join(SERVICES))
+    log.info("Zenoh router listening on %s; starting %s", config.listen, ", ".join(SERVICES))
     supervisor.start()
     try:
         _watch(config, supervisor, presence, output, stop)
