@@ -8,9 +8,11 @@ Data: :func:`services.segmenter.synthetic.make_demo` (piecewise constant/ramp fe
 with noise, whole-behavior gaps and short dropouts, 10 Hz). A "sample" is one value of
 one feature, so a frame of 4 features is 4 samples; "per feature" is frames per second.
 
-- batch: ``Segmenter.run_arrays`` on the whole demonstration (median of ``--repeat``);
+- batch: ``Segmenter.run_arrays`` on the whole demonstration;
 - streaming: ``Segmenter.push`` for every frame, then ``finish`` (frames are built
   beforehand in chunks, outside the timing); its result is checked equal to batch;
+- each is run ``--repeat`` times; the rates use the best run (like ``timeit``: on a
+  shared machine the fastest run is the least disturbed), the median is printed too;
 - baseline: ``ruptures.Window(model="l2", width=W)`` with ruptures' defaults otherwise
   (``jump=5``, ``min_size=2``), on the same features normalized like the segmenter and
   with invalid samples set to 0 (ruptures takes no NaN), penalty
@@ -18,6 +20,8 @@ one feature, so a frame of 4 features is 4 samples; "per feature" is frames per 
   difference). ruptures' penalized search re-sums the cost of every breakpoint for each
   candidate (superlinear), so it runs on the first ``--ruptures-samples`` frames; its
   samples/s there are what the ratios use, which flatters ruptures on the full data.
+  Its fit alone (the score curve, linear in the data) is timed too, as a lower bound
+  on ruptures' cost.
 
 Boundary quality on that same prefix (F1 within 1 s of the true boundaries) is printed
 too, so the speed ratio is not read without it.
@@ -49,8 +53,8 @@ def f1(found: np.ndarray, true: np.ndarray) -> tuple[float, float, float]:
     return precision, recall, score
 
 
-def bench_batch(demo: SyntheticDemo, repeat: int) -> tuple[float, list[BoundaryPoint]]:
-    """Median seconds of run_arrays over the whole demonstration, and its boundaries."""
+def bench_batch(demo: SyntheticDemo, repeat: int) -> tuple[list[float], list[BoundaryPoint]]:
+    """Seconds of each run_arrays over the whole demonstration, and its boundaries."""
     seg = Segmenter(demo.specs)
     seg.run_arrays(demo.t[:1000], {k: v[:1000] for k, v in demo.values.items()})  # warm up
     times = []
@@ -60,7 +64,7 @@ def bench_batch(demo: SyntheticDemo, repeat: int) -> tuple[float, list[BoundaryP
         result = seg.run_arrays(demo.t, demo.values)
         times.append(time.perf_counter() - start)
     assert result is not None
-    return statistics.median(times), result.boundaries
+    return times, result.boundaries
 
 
 def bench_streaming(demo: SyntheticDemo, chunk: int = 50_000) -> tuple[float, list, list]:
@@ -86,9 +90,11 @@ def bench_streaming(demo: SyntheticDemo, chunk: int = 50_000) -> tuple[float, li
     return spent, candidates + update.candidates, boundaries + update.boundaries
 
 
-def bench_ruptures(demo: SyntheticDemo, samples: int, width: int) -> tuple[float, np.ndarray]:
-    """Seconds of ruptures Window fit + predict on the first ``samples`` frames, and its
-    boundary times."""
+def bench_ruptures(
+    demo: SyntheticDemo, samples: int, width: int
+) -> tuple[float, float, np.ndarray]:
+    """Seconds of ruptures Window fit, and of fit + predict, on the first ``samples``
+    frames, and its boundary times."""
     import ruptures
 
     columns = []
@@ -100,9 +106,17 @@ def bench_ruptures(demo: SyntheticDemo, samples: int, width: int) -> tuple[float
     sigma = float(np.median(np.abs(np.diff(signal, axis=0)))) / (0.6745 * np.sqrt(2.0))
     pen = 2.0 * d * max(sigma, 1e-6) ** 2 * np.log(n)
     start = time.perf_counter()
-    bkps = ruptures.Window(model="l2", width=width).fit(signal).predict(pen=pen)
+    algo = ruptures.Window(model="l2", width=width).fit(signal)
+    fitted = time.perf_counter() - start
+    bkps = algo.predict(pen=pen)
     spent = time.perf_counter() - start
-    return spent, demo.t[np.array(bkps[:-1], dtype=int)]
+    return fitted, spent, demo.t[np.array(bkps[:-1], dtype=int)]
+
+
+def _runs(seconds: list[float]) -> str:
+    if len(seconds) == 1:
+        return f"{seconds[0]:.3f}"
+    return f"best {min(seconds):.3f}, median {statistics.median(seconds):.3f} of {len(seconds)}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -112,7 +126,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     parser.add_argument("--samples", type=float, default=1e6, help="frames (samples per feature)")
     parser.add_argument("--features", type=int, default=4, help="features per frame")
-    parser.add_argument("--repeat", type=int, default=5, help="batch repetitions (median)")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of batch and of streaming")
     parser.add_argument("--ruptures-samples", type=int, default=20_000, help="frames for ruptures")
     parser.add_argument("--width", type=int, default=40, help="ruptures Window width, samples")
     parser.add_argument("--seed", type=int, default=0)
@@ -127,29 +141,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         f"{demo.boundaries.size:,} true boundaries"
     )
 
-    batch_s, batch_bounds = bench_batch(demo, args.repeat)
-    stream_s, stream_cands, stream_bounds = bench_streaming(demo)
+    batch_runs, batch_bounds = bench_batch(demo, args.repeat)
+    stream_runs = []
+    for _ in range(args.repeat):
+        spent, stream_cands, stream_bounds = bench_streaming(demo)
+        stream_runs.append(spent)
     reference = Segmenter(demo.specs).run_arrays(demo.t, demo.values)
     same = stream_cands == reference.candidates and stream_bounds == reference.boundaries
     m = min(args.ruptures_samples, n)
-    rpt_s, rpt_times = bench_ruptures(demo, m, args.width)
+    fit_s, rpt_s, rpt_times = bench_ruptures(demo, m, args.width)
 
+    batch_s, stream_s = min(batch_runs), min(stream_runs)
     rows = [
-        (
-            "batch run_arrays",
-            total / batch_s,
-            n / batch_s,
-            f"{batch_s * 1e3:.0f} ms (median of {args.repeat})",
-        ),
-        ("streaming push", total / stream_s, n / stream_s, f"{stream_s:.2f} s"),
-        (f"ruptures Window (first {m:,})", m * len(names) / rpt_s, m / rpt_s, f"{rpt_s:.2f} s"),
+        ("batch run_arrays", total / batch_s, n / batch_s, _runs(batch_runs)),
+        ("streaming push", total / stream_s, n / stream_s, _runs(stream_runs)),
+        (f"ruptures Window (first {m:,})", m * len(names) / rpt_s, m / rpt_s, _runs([rpt_s])),
+        ("  of which fit (linear part)", m * len(names) / fit_s, m / fit_s, _runs([fit_s])),
     ]
-    print(f"\n{'':30} {'samples/s':>14} {'per feature':>14}  time")
+    print(f"\n{'':30} {'samples/s':>14} {'per feature':>14}  seconds")
     for name, rate, per, note in rows:
         print(f"{name:30} {rate:14,.0f} {per:14,.0f}  {note}")
     rpt_rate = rows[2][1]
     print(f"\nbatch / ruptures     = {rows[0][1] / rpt_rate:,.0f}x")
     print(f"streaming / ruptures = {rows[1][1] / rpt_rate:,.0f}x")
+    print(
+        f"(against ruptures' fit alone: batch {rows[0][1] / rows[3][1]:,.0f}x, "
+        f"streaming {rows[1][1] / rows[3][1]:,.0f}x)"
+    )
     print(
         f"streaming == batch: {same} ({len(stream_cands):,} candidates, "
         f"{len(stream_bounds):,} boundaries)"
