@@ -156,7 +156,9 @@ class Navigator:
         v, w, self._s, arrived = self.follower.command(pose, route, self._s, dt)
         # Intermediate waypoints are passed, not stopped at.
         while self._route_tasks > 1 and route.markers:
-            goal = self.queue[0].goal  # type: ignore[union-attr]
+            front = self.queue[0]
+            assert isinstance(front, WaypointTask)  # the route covers waypoints only
+            goal = front.goal
             near = math.hypot(goal[0] - pose[0], goal[1] - pose[1]) < PASS_RADIUS
             if not (self._s >= route.markers[0] - 0.15 and near):
                 break

@@ -223,6 +223,19 @@ def test_max_speed_holds_back_for_a_live_feature_service(robot: Any) -> None:
     assert abs(done.pose.x - 4.0) < 0.05
 
 
+def test_max_speed_steps_on_when_the_feature_service_is_wedged(robot: Any) -> None:
+    client, start = robot
+    states = Recorder(client, keys.state_key("r1"), RobotState)
+    token = client.liveliness().declare_token(keys.alive_key("r1", "features"))  # alive, mute
+    try:
+        start(world="single-room", lead=0.3, hold_timeout=0.3)
+        assert send(client, "waypoints", WaypointsCommand("append", [Point(4.0, 1.8)])).accepted
+        states.wait_for(lambda s: s.t >= 0.5, timeout=10.0)  # past the lead, one scan at a time
+        assert all(round(s.t * 40) % 2 == 0 for s in states.snapshot())  # still on its ticks
+    finally:
+        token.undeclare()
+
+
 def test_robot_liveliness_token_comes_and_goes(peers: Peers) -> None:
     server, client = peers(), peers()
     alive: list[zenoh.SampleKind] = []

@@ -32,6 +32,9 @@ class RobotConfig:
     #: In --max-speed, commands arriving within this wall time of each other are applied
     #: at the same sim instant (a scripted teacher's burst is not split by stepping).
     settle: float = 0.05
+    #: In --max-speed, held back this long (wall s) without any new feature frame, the
+    #: robot steps on to its next scan and warns, so a wedged feature service cannot stop it.
+    hold_timeout: float = 10.0
 
     def __post_init__(self) -> None:
         validate_robot(self.robot)
@@ -41,5 +44,10 @@ class RobotConfig:
             raise SimError(f"speed must be in (0, 1000] (a real-time factor), got {self.speed}")
         if not 0.0 < self.lead <= 60.0:
             raise SimError(f"lead must be in (0, 60] sim seconds, got {self.lead}")
+        if self.settle < 0.0 or self.hold_timeout <= 0.0:
+            raise SimError(
+                f"settle must be >= 0 and hold_timeout > 0 wall seconds, got {self.settle} "
+                f"and {self.hold_timeout}"
+            )
         if not 0.0 < self.cruise <= MAX_SPEED:
             raise SimError(f"cruise must be in (0, {MAX_SPEED}] m/s, got {self.cruise}")

@@ -76,7 +76,7 @@ def _run_real_time(sim: Simulation, bus: Bus, config: RobotConfig, stop: threadi
 
 
 def _run_max_speed(sim: Simulation, bus: Bus, config: RobotConfig, stop: threading.Event) -> None:
-    last_state = last_nudge = time.monotonic()
+    last_state = last_nudge = last_step = time.monotonic()
     while not stop.is_set():
         if _answer(sim, bus, config.robot):
             # A burst of commands (a scripted teacher) lands at one sim instant.
@@ -91,11 +91,23 @@ def _run_max_speed(sim: Simulation, bus: Bus, config: RobotConfig, stop: threadi
             bus.features_joined = False
             bus.frame_t = max(bus.frame_t or 0.0, sim.t)
         held_back = bool(bus.features_alive) and sim.t >= (bus.frame_t or 0.0) + config.lead
+        now = time.monotonic()
+        if held_back and sim.busy and now - last_step > config.hold_timeout:
+            log.warning(
+                "no feature frame for %.0f s (newest at %.2f s, sim at %.2f s): stepping on",
+                now - last_step,
+                bus.frame_t or 0.0,
+                sim.t,
+            )
+            _step(sim, bus, config.robot)
+            while sim.ticks % SCAN_EVERY and sim.busy:  # on to the next scan: a fresh t
+                _step(sim, bus, config.robot)
+            last_step = time.monotonic()
+            continue
         if sim.busy and not held_back:
             _step(sim, bus, config.robot)
-            last_state = last_nudge = time.monotonic()
+            last_state = last_nudge = last_step = time.monotonic()
             continue
-        now = time.monotonic()
         if held_back and now - last_nudge > NUDGE_PERIOD and bus.last_tick:
             log.debug(
                 "no feature frame after %.2f s: re-sending the tick at %.2f s", bus.frame_t, sim.t
@@ -103,6 +115,8 @@ def _run_max_speed(sim: Simulation, bus: Bus, config: RobotConfig, stop: threadi
             for publisher, message in bus.last_tick:
                 bus.publish(publisher, message)
             last_nudge = now
+        if not sim.busy:
+            last_step = now  # idle time is not time spent waiting for frames
         if not sim.busy and now - last_state > IDLE_STATE_PERIOD:
             bus.publish(bus.state, sim.state(config.robot))
             last_state = now
