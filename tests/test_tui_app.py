@@ -205,8 +205,13 @@ def test_initial_screen_at_80x24_says_what_is_missing(peers: Callable[[], zenoh.
         assert "robot service for 'r1' is not running" in message(app)
         await pilot.press("t")
         assert "features service for 'r1' is not running" in message(app)
+        # Other processes can see the console on the bus.
+        tokens = [str(r.ok.key_expr) for r in other.liveliness().get(keys.alive_key("r1", "*"))]  # type: ignore[union-attr]
+        assert tokens == [keys.alive_key("r1", "console")]
 
-    run_app(peers(), script)
+    session = peers()
+    other = peers()
+    run_app(session, script)
 
 
 def test_click_sends_a_waypoint_and_the_marker_follows_the_state(
@@ -315,7 +320,7 @@ def test_boundaries_from_history_and_live_are_logged_once_then_summarised(
         await until(pilot, lambda: log.summarised, "the summary")
         numbered = [line for line in log.entries if line.startswith("#")]
         assert [line.split()[0] for line in numbered] == ["#1", "#2", "#3", "#4"]
-        assert "8.0 s  wall.left wall.right" in numbered[3]
+        assert numbered[3] == "#4 8.0s wall.left wall.right"
         assert "4 boundaries, 5 segments" in log.entries[-1]
         assert "boundaries, 5 segments" in message(app)
 

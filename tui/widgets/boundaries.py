@@ -9,9 +9,9 @@ from protocol.messages import Boundary, DemoEnded, DemoStarted, DemoSummary
 
 
 def boundary_text(boundary: Boundary) -> Text:
-    """``#2  14.3 s  wall.left wall.right``."""
+    """``#2 14.3s wall.left wall.right`` (short: the log is narrow at 80 columns)."""
     line = Text(f"#{boundary.index}", style="bold black on yellow1")
-    line.append(f" {boundary.t:6.1f} s  ", style="bold")
+    line.append(f" {boundary.t:.1f}s ", style="bold")
     line.append(" ".join(boundary.features) or "(no feature)", style="cyan")
     return line
 
@@ -27,7 +27,7 @@ def summary_text(summary: DemoSummary) -> Text:
     )
     for segment in summary.segments:
         text.append(
-            f"\n  seg {segment.index}  {segment.t_start:.1f}-{segment.t_end:.1f} s  "
+            f"\n seg {segment.index} {segment.t_start:.1f}-{segment.t_end:.1f}s "
             + (" ".join(segment.features) or "-")
         )
     return text
@@ -75,10 +75,10 @@ class BoundaryLog(RichLog):
         self.seen.add(key)
         if isinstance(event, DemoStarted):
             names = ", ".join(spec.name for spec in event.features)
-            self._add(Text(f"Demo {event.demo} started at {event.t:.1f} s: {names}", style="bold"))
+            self._add(Text(f"▶ {event.demo} started at {event.t:.1f}s: {names}", style="bold"))
         else:
             self._add(
-                Text(f"Demo {event.demo} ended at {event.t:.1f} s ({event.frames} frames)", "bold")
+                Text(f"■ {event.demo} ended at {event.t:.1f}s, {event.frames} frames", "bold")
             )
         return True
 

@@ -13,10 +13,9 @@ from protocol.messages import RobotState
 #: Services the teacher needs; others (the mirror) show only while they are up.
 REQUIRED = ("robot", "features", "segmenter")
 
-#: A refusal or warning stays on the message line at least this long (seconds) against
-#: routine news, so a boundary arriving a moment later does not hide why a click failed.
+#: A refusal stays on the message line at least this long (seconds) against other news,
+#: so a boundary arriving a moment later does not hide why a click failed.
 STICKY_SECONDS = 6.0
-_RANK = {"information": 0, "warning": 1, "error": 2}
 
 
 def nav_text(state: RobotState | None) -> str:
@@ -81,7 +80,7 @@ class MessageLine(Widget):
         one is still fresh and this is not ``force``d; True when it was shown."""
         now = time.monotonic()
         fresh = now - self._shown_at < STICKY_SECONDS
-        if not force and fresh and _RANK.get(severity, 0) < _RANK.get(self.severity, 0):
+        if not force and fresh and self.severity == "error" and severity != "error":
             return False
         self.message, self.severity = message, severity
         self._shown_at = now
