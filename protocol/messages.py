@@ -328,6 +328,9 @@ class SegmenterParams(Struct, frozen=True):
     window: Annotated[int, Meta(ge=2, le=1000)] = 5
     tolerance: Annotated[float, Meta(gt=0.0, le=1000.0)] = 4.0
     min_agree: Annotated[int, Meta(ge=1, le=MAX_FEATURES)] = 2
+    #: The named option ``step-floor``: a cost peak counts only if it reaches the cost of a
+    #: clean step of this fraction of the feature's range (0, the paper: no floor).
+    min_step: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.0
 
 
 class DemoStarted(Message, tag="demo-started"):

@@ -125,7 +125,7 @@ def test_bad_parameters_are_usage_errors(capsys: pytest.CaptureFixture[str]) -> 
     with pytest.raises(SystemExit) as exc:
         cli.main(["segment", str(EXAMPLE), "--window", "1"])
     assert exc.value.code == 2
-    assert "--window must be at least 2" in capsys.readouterr().err
+    assert "--window must be 2..1000 samples, got 1" in capsys.readouterr().err
 
 
 def test_the_installed_command_runs_and_fails_cleanly(tmp_path: Path) -> None:

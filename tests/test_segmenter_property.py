@@ -66,6 +66,7 @@ def demonstrations(draw: st.DrawFn) -> tuple[list[FeatureSpec], list[FeatureFram
         "window": draw(st.integers(2, 8)),
         "tolerance": draw(st.sampled_from([0.05, 0.3, 1.0, 2.5, 4.0])),
         "min_agree": draw(st.integers(1, 4)),
+        "min_step": draw(st.sampled_from([0.0, 0.0, 0.02, 0.1, 0.5])),
     }
     return specs, frames, params
 

@@ -9,6 +9,17 @@ pipeline is in :mod:`services.segmenter.pipeline`, fusion in
 Streaming and batch give identical candidates and boundaries (same floats, same
 order): every float is computed by the same operations in the same order in both.
 
+**The named option ``step-floor``** (``min_step > 0``; the paper's value is 0): the
+paper thresholds cost below its *running mean*, a relative rule, so on a noisy sensor a
+steady stretch at the start of a demonstration (a hallway) turns noise wiggles into
+peaks, and two walls' noise peaks always fall within the tolerance of each other. With
+``min_step`` a peak must also reach :func:`pipeline.step_cost` of a clean step of
+``min_step`` of the feature's range in one window. Validity edges are unaffected.
+Dropping peaks below an absolute floor after peak detection equals zeroing the
+thresholded cost below it first (a value at or above the floor is a peak iff its
+neighbours are lower, which zeroing smaller values cannot change), so both paths drop
+them where they collect candidates.
+
 **Online certainty.** A feature's candidates are final up to just before its earliest
 still-possible peak (a rising cost plateau not yet closed, or samples whose cost is not
 yet known); validity edges can only come with later frames. Candidates are emitted in
@@ -66,6 +77,7 @@ __all__ = [
 ]
 
 _INF = float("inf")
+_PEAK = pipeline.KINDS.index(pipeline.PEAK)
 
 
 class SegmenterError(ApprenticeError):
@@ -103,6 +115,7 @@ class Segmenter:
         window: int = 5,
         tolerance: float = 4.0,
         min_agree: int = 2,
+        min_step: float = 0.0,
         period: float | None = None,
     ) -> None:
         self._specs = _check_specs(specs)
@@ -114,11 +127,17 @@ class Segmenter:
             )
         if isinstance(min_agree, bool) or not isinstance(min_agree, int) or min_agree < 1:
             raise SegmenterError(f"min_agree must be an integer >= 1, got {min_agree!r}")
+        if not 0.0 <= min_step <= 1.0:
+            raise SegmenterError(
+                f"min_step must be a fraction of the feature range in [0, 1], got {min_step!r}"
+            )
         if period is not None and not 0.0 < period < _INF:
             raise SegmenterError(f"period must be a positive number of seconds, got {period!r}")
         self.window = window
         self.tolerance = float(tolerance)
         self.min_agree = min_agree
+        self.min_step = float(min_step)
+        self._floor = pipeline.step_cost(window, self.min_step)
         self._centre = pipeline.centre_offset(window)
         self._period = period
         self._names = frozenset(spec.name for spec in self._specs)
@@ -147,7 +166,11 @@ class Segmenter:
     def from_params(cls, specs: Sequence[FeatureSpec], params: SegmenterParams) -> Segmenter:
         """A segmenter with the parameters of a :class:`SegmenterParams` message."""
         return cls(
-            specs, window=params.window, tolerance=params.tolerance, min_agree=params.min_agree
+            specs,
+            window=params.window,
+            tolerance=params.tolerance,
+            min_agree=params.min_agree,
+            min_step=params.min_step,
         )
 
     @property
@@ -159,7 +182,10 @@ class Segmenter:
     def params(self) -> SegmenterParams:
         """The parameters, as a message."""
         return SegmenterParams(
-            window=self.window, tolerance=self.tolerance, min_agree=self.min_agree
+            window=self.window,
+            tolerance=self.tolerance,
+            min_agree=self.min_agree,
+            min_step=self.min_step,
         )
 
     @property
@@ -231,7 +257,10 @@ class Segmenter:
         """Move the pipelines' new candidates into the heap that orders them."""
         times = self._times
         waiting = self._waiting
+        floor = self._floor
         for name, index, kind, cost in self._raw:
+            if kind == "peak" and cost < floor:
+                continue  # below the step floor (0 unless the option is on)
             heapq.heappush(waiting, (times[index], name, kind, cost))
         self._raw.clear()
 
@@ -322,10 +351,11 @@ class Segmenter:
                 )
             found = pipeline.batch_candidates(column, spec.low, spec.high, self.window, counts)
             runs[f] = (found.run_start, found.run_end)
-            parts_t.append(t[found.index])
-            parts_f.append(np.full(found.index.size, rank[spec.name], dtype=np.int64))
-            parts_k.append(found.kind)
-            parts_c.append(found.cost)
+            keep = (found.kind != _PEAK) | (found.cost >= self._floor)
+            parts_t.append(t[found.index[keep]])
+            parts_f.append(np.full(int(keep.sum()), rank[spec.name], dtype=np.int64))
+            parts_k.append(found.kind[keep])
+            parts_c.append(found.cost[keep])
         for f, spec in enumerate(specs):
             by_rank[rank[spec.name]] = f
         if not parts_t:

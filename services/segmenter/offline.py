@@ -26,6 +26,7 @@ from protocol.messages import (
     encode,
 )
 from services.segmenter.core import Result, Segmenter, boundary_message, segments_of
+from services.segmenter.params import add_param_arguments, params_from_args
 
 log = logging.getLogger("apprentice.segmenter")
 
@@ -129,7 +130,8 @@ def format_report(seg: Segmentation) -> str:
         f"{seg.path}: robot {header.robot}, demonstration {header.demo or '-'}, "
         f"{seg.frames} frames at {header.rate:g} Hz, t = {seg.t_start:.2f} .. {seg.t_end:.2f} s",
         f"features: {features}",
-        f"parameters: window {p.window}, tolerance {p.tolerance:g} s, min-agree {p.min_agree}",
+        f"parameters: window {p.window}, tolerance {p.tolerance:g} s, min-agree {p.min_agree}, "
+        f"step-floor {p.min_step:g}",
         "",
     ]
     boundaries = seg.result.boundaries
@@ -185,7 +187,6 @@ def _table(head: Sequence[str], rows: Sequence[Sequence[str]], right: Sequence[b
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``apprentice segment``."""
-    defaults = SegmenterParams()
     parser = argparse.ArgumentParser(
         prog="apprentice segment",
         description="Segment a recorded feature log offline with the same core as the online "
@@ -198,27 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="print one JSON object (a demo-summary message: boundaries, segments, params)",
     )
-    parser.add_argument(
-        "--window",
-        type=int,
-        default=defaults.window,
-        metavar="N",
-        help="samples per variance window",
-    )
-    parser.add_argument(
-        "--tolerance",
-        type=float,
-        default=defaults.tolerance,
-        metavar="S",
-        help="seconds within which candidates of different features agree",
-    )
-    parser.add_argument(
-        "--min-agree",
-        type=int,
-        default=defaults.min_agree,
-        metavar="K",
-        help="distinct features that must agree (fewer where fewer hold valid data)",
-    )
+    add_param_arguments(parser)
     parser.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="stderr log level")
     return parser
 
@@ -230,13 +211,7 @@ def parse_config(argv: Sequence[str]) -> SegmentConfig:
     logging.basicConfig(
         level=args.log_level, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s"
     )
-    if args.window < 2:
-        parser.error(f"--window must be at least 2 samples, got {args.window}")
-    if not 0.0 < args.tolerance <= 1000.0:
-        parser.error(f"--tolerance must be in (0, 1000] seconds, got {args.tolerance}")
-    if args.min_agree < 1:
-        parser.error(f"--min-agree must be at least 1, got {args.min_agree}")
-    params = SegmenterParams(window=args.window, tolerance=args.tolerance, min_agree=args.min_agree)
+    params = params_from_args(args, parser)
     return SegmentConfig(path=args.file, params=params, json=args.json)
 
 

@@ -51,6 +51,16 @@ class Finish(Exception):
     """Thrown into a :func:`feature_stream` coroutine: the demonstration ended."""
 
 
+def step_cost(window: int, step: float) -> float:
+    """The window variance of a clean step of ``step`` (normalized units), best split.
+
+    A window of ``w`` samples straddling a step has ``lo = w // 2`` samples on one side
+    and ``hi = w - lo`` on the other: its variance is ``lo * hi / w**2 * step**2``.
+    """
+    lo, hi = window // 2, window - window // 2
+    return lo * hi / window**2 * step**2
+
+
 def centre_offset(window: int) -> int:
     """How many samples a cost's time lies before its window's last sample."""
     return (window - 1) // 2
