@@ -91,6 +91,7 @@ class RobotState(Message, tag="state"):
     path: Annotated[list[Point], Meta(max_length=MAX_LIST)] = []
     tasks_done: Count = 0
     tasks_pending: Count = 0
+    paused: bool = False
 
 
 class Scan(Message, tag="scan"):
@@ -140,6 +141,18 @@ class WaypointsCommand(Message, tag="waypoints"):
 
 class StopCommand(Message, tag="stop"):
     """Stop now and drop every pending waypoint."""
+
+
+class PauseCommand(Message, tag="pause"):
+    """Pause (``paused=True``) or resume the robot's task queue.
+
+    A paused robot brakes and starts no queued task; commands are still accepted and
+    queued. Under ``--max-speed`` a paused, stopped robot has no work, so simulation
+    time stands still: a scripted teacher pauses, queues its whole script, then resumes,
+    and the script's timing no longer depends on how fast its commands cross the bus.
+    """
+
+    paused: bool = True
 
 
 class GripperCommand(Message, tag="gripper"):
@@ -369,7 +382,9 @@ class DemoSummary(Message, tag="demo-summary"):
 DemoEvent = DemoStarted | DemoEnded | DemoSummary
 
 #: Tagged unions accepted on keys that carry more than one message type.
-AnyCommand = WaypointsCommand | StopCommand | GripperCommand | DemoCommand | FeaturesCommand
+AnyCommand = (
+    WaypointsCommand | StopCommand | PauseCommand | GripperCommand | DemoCommand | FeaturesCommand
+)
 
 # --- feature log (one JSON line each) ---------------------------------------------------------
 

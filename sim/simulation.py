@@ -24,6 +24,7 @@ from protocol.messages import (
     GripperCommand,
     MapObject,
     NavStatus,
+    PauseCommand,
     Point,
     Pose2D,
     RobotState,
@@ -46,7 +47,7 @@ CONTROL_PERIOD = 0.025
 #: At most this many points of the planned path go into a RobotState.
 MAX_PATH_POINTS = 200
 
-Command = WaypointsCommand | StopCommand | GripperCommand
+Command = WaypointsCommand | StopCommand | PauseCommand | GripperCommand
 
 
 class Simulation:
@@ -87,6 +88,7 @@ class Simulation:
         limits = Limits(cruise=cruise, max_speed=max_speed)
         self.navigator = Navigator(self.planner, PurePursuit(limits))
         self.ticks = 0
+        self.paused = False  # PauseCommand: brake and start no queued task
 
     def _place_robot(self, start: Pose2D) -> None:
         q = self._base_qpos
@@ -107,9 +109,12 @@ class Simulation:
         for _ in range(periods):
             pose = self.pose_tuple()
             v_now, _ = self.velocity()
-            v, w = self.navigator.update(
-                pose, self.t, CONTROL_PERIOD, self.gripper, moving=abs(v_now) > 0.02
-            )
+            if self.paused:  # hold still; the queue waits for the resume
+                v, w = self.navigator.follower.brake(CONTROL_PERIOD)
+            else:
+                v, w = self.navigator.update(
+                    pose, self.t, CONTROL_PERIOD, self.gripper, moving=abs(v_now) > 0.02
+                )
             self._drive(v, w)
             self.gripper.update(CONTROL_PERIOD)
             # nstep runs the substeps in C with the controls held (a zero-order hold).
@@ -132,7 +137,8 @@ class Simulation:
     @property
     def busy(self) -> bool:
         """True while the robot has work: tasks queued, driving, braking, gripper moving."""
-        return self.navigator.busy or self.gripper.busy or abs(self.navigator.follower.speed) > 1e-3
+        queue_busy = self.navigator.busy and not self.paused  # a paused queue is no work
+        return queue_busy or self.gripper.busy or abs(self.navigator.follower.speed) > 1e-3
 
     def _drive(self, v: float, w: float) -> None:
         """Set the wheel velocity servos for body velocity ``(v, w)``, scaled into limits."""
@@ -180,6 +186,7 @@ class Simulation:
             path=[Point(x, y) for x, y in nav.remaining_path(MAX_PATH_POINTS)],
             tasks_done=nav.tasks_done,
             tasks_pending=len(nav.queue),
+            paused=self.paused,
         )
 
     def scan(self) -> npt.NDArray[np.float64]:
@@ -232,6 +239,8 @@ class Simulation:
         pose = self.pose_tuple()
         if isinstance(command, StopCommand):
             nav.clear()
+        elif isinstance(command, PauseCommand):
+            self.paused = command.paused
         elif isinstance(command, WaypointsCommand):
             points = [(p.x, p.y) for p in command.points]
             if command.action == "clear":
@@ -250,7 +259,7 @@ class Simulation:
         else:
             raise CommandRejected(
                 f"unknown command {type(command).__name__}: expected WaypointsCommand, "
-                "StopCommand or GripperCommand"
+                "StopCommand, PauseCommand or GripperCommand"
             )
         return CommandReply(accepted=True)
 

@@ -12,6 +12,7 @@ import pytest
 
 from protocol.messages import (
     GripperCommand,
+    PauseCommand,
     Point,
     Pose2D,
     StopCommand,
@@ -170,3 +171,36 @@ def test_gripper_refusals(sim: Simulation) -> None:
     assert_refused_and_unchanged(psim, GripperCommand(action="close", queued=True), "holding red-1")
     psim.command(GripperCommand(action="open", queued=True))
     psim.command(GripperCommand(action="close", queued=True))  # fine after an open
+
+
+def test_a_paused_robot_holds_still_and_has_no_work_until_resumed(sim: Simulation) -> None:
+    start = sim.pose()
+    sim.command(PauseCommand(paused=True))
+    sim.command(append((2.0, 1.8)))
+    sim.command(GripperCommand(action="close", queued=True))
+    assert not sim.busy  # queued work waits: under --max-speed sim time stands still
+    sim.advance(2.0)
+    state = sim.state("r1")
+    assert state.paused and state.tasks_pending == 2 and state.tasks_done == 0
+    assert math.hypot(state.pose.x - start.x, state.pose.y - start.y) < 0.01
+    sim.command(PauseCommand(paused=False))
+    assert sim.busy
+    assert sim.run_until_idle(60.0)
+    state = sim.state("r1")
+    assert not state.paused and state.tasks_done == 2
+    assert math.hypot(state.pose.x - 2.0, state.pose.y - 1.8) < 0.05
+    assert not state.gripper.open
+
+
+def test_pausing_mid_drive_brakes_and_resuming_goes_on(sim: Simulation) -> None:
+    sim.command(append((3.5, 1.6)))
+    sim.advance(1.5)
+    sim.command(PauseCommand(paused=True))
+    sim.advance(1.0)  # time to brake
+    held = sim.pose()
+    sim.advance(1.0)
+    assert math.hypot(sim.pose().x - held.x, sim.pose().y - held.y) < 0.01
+    assert not sim.busy
+    sim.command(PauseCommand(paused=False))
+    assert sim.run_until_idle(60.0)
+    assert math.hypot(sim.pose().x - 3.5, sim.pose().y - 1.6) < 0.05

@@ -33,6 +33,7 @@ from protocol.messages import (
     DemoStarted,
     DemoSummary,
     GripperCommand,
+    PauseCommand,
     Point,
     RobotState,
     WaypointsCommand,
@@ -476,11 +477,12 @@ def _first_state(bus: _Bus, timeout: float) -> RobotState:
 def _send_script(
     session: zenoh.Session, robot: str, scenario: Scenario, places: Mapping[str, Point]
 ) -> int:
-    """Queue the whole script; return how many tasks the first command queued.
+    """Queue the whole script while the robot is paused; return the first command's tasks.
 
-    Consecutive :class:`Goto` steps go out as one ``WaypointsCommand``: one request for a
-    drive means it cannot race the robot (a later append arriving after the robot
-    stopped would change the trajectory, and with it the sim times).
+    The robot is paused (``PauseCommand``) while the script is queued and resumed after,
+    so no command can race the robot: under ``--max-speed`` a paused robot's sim time
+    stands still, and the whole script starts at one sim instant whatever the bus delay.
+    Consecutive :class:`Goto` steps go out as one ``WaypointsCommand``.
     """
     batches: list[WaypointsCommand | GripperCommand] = []
     for step in scenario.script:
@@ -493,8 +495,12 @@ def _send_script(
                 batches.append(WaypointsCommand(action="append", points=points))
         else:
             batches.append(GripperCommand(action=step.action, queued=True))
-    for command in batches:
-        _accept(session, robot, command.__struct_config__.tag, command)  # type: ignore[arg-type]
+    _accept(session, robot, "pause", PauseCommand(paused=True))
+    try:
+        for command in batches:
+            _accept(session, robot, command.__struct_config__.tag, command)  # type: ignore[arg-type]
+    finally:
+        _accept(session, robot, "pause", PauseCommand(paused=False))
     first = batches[0] if batches else None
     return len(first.points) if isinstance(first, WaypointsCommand) else 1
 

@@ -22,6 +22,7 @@ from protocol.messages import (
     CommandReply,
     FeatureFrame,
     GripperCommand,
+    PauseCommand,
     StopCommand,
     WaypointsCommand,
     decode,
@@ -35,6 +36,7 @@ log = logging.getLogger("apprentice.robot")
 COMMAND_TYPES: dict[str, type] = {
     "waypoints": WaypointsCommand,
     "stop": StopCommand,
+    "pause": PauseCommand,
     "gripper": GripperCommand,
 }
 
