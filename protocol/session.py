@@ -16,6 +16,7 @@ import json
 import os
 import signal
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
@@ -154,6 +155,30 @@ def stop_event() -> threading.Event:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: event.set())
     return event
+
+
+def wait_for_peers(session: zenoh.Session, *, settle: float = 0.3, timeout: float = 2.0) -> int:
+    """Wait until the peers and routers this session is connected to stop changing.
+
+    In peer mode, peers learnt through gossip connect just after ``open`` returns, and an
+    advanced subscriber declared before their declarations are in can miss the history
+    of their publishers (zenoh 1.10). Call this before declaring one in a process that
+    joins late. Returns how many peers and routers are connected, after ``timeout`` at most.
+    """
+    started = time.monotonic()
+    last: frozenset[str] | None = None
+    since = started
+    while True:
+        now = time.monotonic()
+        info = session.info
+        current = frozenset(str(z) for z in (*info.peers_zid(), *info.routers_zid()))
+        if current != last:
+            last, since = current, now
+        elif current and now - since >= settle:
+            return len(current)
+        if now - started >= timeout:
+            return len(current)
+        time.sleep(0.02)
 
 
 def _env_list(name: str) -> list[str]:

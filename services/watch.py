@@ -36,7 +36,13 @@ from protocol.messages import (
     decode,
     to_builtins,
 )
-from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
+from protocol.session import (
+    add_zenoh_arguments,
+    open_session,
+    options_from_args,
+    stop_event,
+    wait_for_peers,
+)
 
 log = logging.getLogger("apprentice.watch")
 
@@ -134,6 +140,9 @@ def run(
     subscribers: list[Any] = []
     listeners: list[Any] = []
     deadline = None if config.timeout is None else time.monotonic() + config.timeout
+    # Joining late is the point: let gossip-found peers connect first, or their history
+    # can be missed.
+    wait_for_peers(session)
     try:
         for key in (keys.demo_key(config.robot), keys.boundaries_key(config.robot)):
             subscriber = zext.declare_advanced_subscriber(
@@ -155,6 +164,61 @@ def run(
             subscriber.undeclare()
 
 
+#: How long a summary waits for its boundaries to be printed first, seconds.
+SUMMARY_HOLD = 1.0
+
+
+class _Printer:
+    """Prints each event once; a summary waits (briefly) until its boundaries are out.
+
+    Boundaries and summaries come on different keys, and Zenoh orders samples per key
+    only: a summary can overtake the last boundaries of its demonstration. After
+    :data:`SUMMARY_HOLD` the boundaries still missing are printed from the summary itself.
+    """
+
+    def __init__(self, config: WatchConfig, out: TextIO) -> None:
+        self._config = config
+        self._out = out
+        self.seen: set[tuple[str, str, str]] = set()
+        self.boundaries = 0
+        self._held: list[tuple[float, DemoSummary]] = []
+
+    def event(self, event: Event, now: float) -> None:
+        """Print ``event`` unless it was printed before (or hold it, if a summary)."""
+        if event_id(event) in self.seen:
+            return
+        if isinstance(event, DemoSummary) and self._missing(event):
+            self.seen.add(event_id(event))
+            self._held.append((now + SUMMARY_HOLD, event))
+            return
+        self._print(event)
+        self.release(now)
+
+    def release(self, now: float) -> None:
+        """Print the held summaries whose boundaries are out, or whose wait is over."""
+        for entry in list(self._held):
+            due, summary = entry
+            if self._missing(summary) and now < due:
+                continue
+            self._held.remove(entry)
+            for boundary in self._missing(summary):
+                self._print(boundary)
+            self._print(summary, force=True)
+
+    def _missing(self, summary: DemoSummary) -> list[Boundary]:
+        return [b for b in summary.boundaries if event_id(b) not in self.seen]
+
+    def _print(self, event: Event, *, force: bool = False) -> None:
+        if event_id(event) in self.seen and not force:
+            return
+        self.seen.add(event_id(event))
+        self.boundaries += isinstance(event, Boundary)
+        if self._config.json:
+            print(json.dumps(to_builtins(event), separators=(",", ":")), file=self._out, flush=True)
+        else:
+            print("\n".join(format_event(event)), file=self._out, flush=True)
+
+
 def _print_loop(
     inbox: queue.SimpleQueue[tuple[str, str, Any]],
     config: WatchConfig,
@@ -163,10 +227,9 @@ def _print_loop(
     out: TextIO,
     err: TextIO,
 ) -> int:
-    seen: set[tuple[str, str, str]] = set()
-    boundaries = 0
+    printer = _Printer(config, out)
     while not stop.is_set():
-        if config.count is not None and boundaries >= config.count:
+        if config.count is not None and printer.boundaries >= config.count:
             break
         wait = 0.1 if deadline is None else min(0.1, deadline - time.monotonic())
         if wait <= 0:
@@ -174,6 +237,7 @@ def _print_loop(
         try:
             kind, key, payload = inbox.get(timeout=wait)
         except queue.Empty:
+            printer.release(time.monotonic())
             continue
         if kind == "miss":
             nb, source = payload
@@ -185,15 +249,10 @@ def _print_loop(
             )
             continue
         event = _decode(key, payload, err)
-        if event is None or event_id(event) in seen:
-            continue
-        seen.add(event_id(event))
-        boundaries += isinstance(event, Boundary)
-        if config.json:
-            print(json.dumps(to_builtins(event), separators=(",", ":")), file=out, flush=True)
-        else:
-            print("\n".join(format_event(event)), file=out, flush=True)
-    return boundaries
+        if event is not None:
+            printer.event(event, time.monotonic())
+    printer.release(float("inf"))  # a summary still held goes out before we leave
+    return printer.boundaries
 
 
 def _decode(key: str, payload: bytes, err: TextIO) -> Event | None:

@@ -24,7 +24,7 @@ from test_segmenter_service_support import (
 
 from protocol import keys
 from protocol.messages import Boundary
-from protocol.session import ZenohOptions, open_session
+from protocol.session import ZenohOptions, open_session, wait_for_peers
 from services.segmenter.service import SegmenterConfig
 from services.segmenter.synthetic import make_demo
 
@@ -126,7 +126,10 @@ def test_a_restarted_segmenter_recovers_the_demonstration_and_republishes_it(
                     publisher.frame(frame)
                 publisher.end("demo-1", frames[-1].t, len(frames))
                 summary = collector.wait_summary("demo-1")
-                late = Collector(peers())  # joins after everything: the new cache is complete
+                # A subscriber joining after everything: the new cache is complete.
+                late_session = peers()
+                wait_for_peers(late_session)  # see protocol.session.wait_for_peers
+                late = Collector(late_session)
                 try:
                     assert wait_until(lambda: len(late.boundaries) == len(expected))
                     assert as_dicts(late.boundaries) == expected

@@ -180,11 +180,20 @@ class Collector:
             return [b for b in self.boundaries if demo is None or b.demo == demo]
 
     def wait_summary(self, demo: str, timeout: float = WAIT) -> DemoSummary:
-        """The first summary of ``demo``; fails the test if none comes within ``timeout``."""
+        """The first summary of ``demo``, once every boundary it lists has arrived too.
+
+        Zenoh orders samples per key only, so a summary may overtake the last boundaries
+        on the other key. Fails the test if either does not come within ``timeout``.
+        """
         assert wait_until(lambda: bool(self.summaries(demo)), timeout), (
             f"no summary of {demo} within {timeout} s; got events {self.events}"
         )
-        return self.summaries(demo)[0]
+        summary = self.summaries(demo)[0]
+        wanted = {b.index for b in summary.boundaries}
+        assert wait_until(lambda: wanted <= {b.index for b in self.boundary_list(demo)}), (
+            f"boundaries {sorted(wanted)} of {demo}'s summary did not all arrive"
+        )
+        return summary
 
     def close(self) -> None:
         """Undeclare the subscribers."""

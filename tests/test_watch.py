@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import msgspec
 import zenoh
 import zenoh.ext as zext
 from test_segmenter_service_support import (
@@ -42,7 +43,7 @@ from protocol.messages import (
 from protocol.session import JSON
 from services.segmenter.service import SegmenterConfig
 from services.segmenter.synthetic import make_demo
-from services.watch import WatchConfig, event_id, format_event, run
+from services.watch import SUMMARY_HOLD, WatchConfig, _Printer, event_id, format_event, run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -90,6 +91,33 @@ def test_each_event_reads_as_one_line_and_a_summary_lists_its_segments() -> None
     ]
     assert event_id(boundary(3, 1.0)) == ("r1", "demo-1", "boundary 3")
     assert event_id(summary) == ("r1", "demo-1", "summary")
+
+
+def test_a_summary_that_overtakes_its_boundaries_waits_for_them() -> None:
+    out = io.StringIO()
+    printer = _Printer(WatchConfig(), out)
+    summary = DemoSummary(
+        robot="r1",
+        demo="demo-1",
+        t_start=0.0,
+        t_end=9.0,
+        boundaries=[boundary(1, 2.0), boundary(2, 5.0)],
+        segments=[Segment(index=i, t_start=0.0, t_end=9.0) for i in (1, 2, 3)],
+    )
+    printer.event(boundary(1, 2.0), 0.0)
+    printer.event(summary, 0.0)  # boundary 2 is still on its way
+    printer.release(0.5)
+    assert " summary " not in out.getvalue()
+    printer.event(boundary(2, 5.0), 0.6)
+    printer.event(summary, 0.7)  # a duplicate
+    kinds = [line.split()[2] for line in out.getvalue().splitlines() if line[0] != " "]
+    assert kinds == ["boundary", "boundary", "summary"]
+    # A boundary that never comes is printed from the summary once the wait is over.
+    later = msgspec.structs.replace(summary, demo="demo-2", boundaries=[boundary(1, 2.0, "demo-2")])
+    printer.event(later, 1.0)
+    printer.release(1.0 + SUMMARY_HOLD)
+    assert out.getvalue().splitlines()[-5].startswith("r1 demo-2  boundary 1 at t=2.00 s")
+    assert printer.boundaries == 3
 
 
 @contextmanager

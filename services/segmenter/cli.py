@@ -12,7 +12,13 @@ import msgspec
 from protocol import keys
 from protocol.errors import ApprenticeError
 from protocol.messages import SegmenterParams
-from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
+from protocol.session import (
+    add_zenoh_arguments,
+    open_session,
+    options_from_args,
+    stop_event,
+    wait_for_peers,
+)
 from services.segmenter.service import SegmenterConfig, run
 from services.watch import HelpFormatter
 
@@ -113,6 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     config = config_from_args(args)
     stop = stop_event()
     with open_session(options_from_args(args)) as session:
+        # Started mid-demonstration, it needs the feature service's history: let peers
+        # found through gossip connect before subscribing.
+        wait_for_peers(session)
         run(session, config, stop)
     return 0
 
