@@ -57,7 +57,10 @@ def test_duplicate_and_out_of_order_frames_are_dropped(
     expected = as_dicts(batch_boundaries(synthetic, frames))
     # A repeated frame (same time, same seq) and a stray old one (earlier time and seq).
     noisy = [*frames[:100], frames[99], *frames[100:200], frames[150], *frames[200:]]
-    with caplog.at_level(logging.INFO), segmenter_running(service, FAST):
+    with (
+        caplog.at_level(logging.INFO, logger="apprentice.segmenter"),
+        segmenter_running(service, FAST),
+    ):
         publisher.play(synthetic, "demo-1", frames=noisy)
         summary = collector.wait_summary("demo-1")
     assert as_dicts(collector.boundaries) == expected == as_dicts(summary.boundaries)
@@ -79,7 +82,10 @@ def test_values_of_unannounced_features_are_dropped_and_their_frames_kept(
         msgspec.structs.replace(f, values={**f.values, "intruder": float(i % 2)})
         for i, f in enumerate(frames)
     ]
-    with caplog.at_level(logging.INFO), segmenter_running(service, FAST):
+    with (
+        caplog.at_level(logging.INFO, logger="apprentice.segmenter"),
+        segmenter_running(service, FAST),
+    ):
         publisher.play(synthetic, "demo-1", frames=wild)
         summary = collector.wait_summary("demo-1")
     assert as_dicts(collector.boundaries) == expected == as_dicts(summary.boundaries)
@@ -102,7 +108,10 @@ def test_malformed_payloads_are_dropped_and_the_service_keeps_going(
         encode(msgspec.structs.replace(frames[10], robot="r2")),  # on r1's key
         encode(DemoStarted(robot="r1", demo="x", t=0.0, rate=10.0, features=[])),
     ]
-    with caplog.at_level(logging.INFO), segmenter_running(service, FAST):
+    with (
+        caplog.at_level(logging.INFO, logger="apprentice.segmenter"),
+        segmenter_running(service, FAST),
+    ):
         publisher.specs(synthetic.specs, synthetic.rate, "demo-1")
         publisher.start("demo-1", synthetic.specs, synthetic.rate, 0.0)
         for i, frame in enumerate(frames):
@@ -126,7 +135,10 @@ def test_a_demonstration_that_never_ends_times_out_with_its_summary(
     half = frames[: len(frames) // 2]
     expected = as_dicts(batch_boundaries(synthetic, half))
     config = SegmenterConfig(robot="r1", idle_timeout=1.0, end_grace=0.3)
-    with caplog.at_level(logging.INFO), segmenter_running(service, config):
+    with (
+        caplog.at_level(logging.INFO, logger="apprentice.segmenter"),
+        segmenter_running(service, config),
+    ):
         publisher.play(synthetic, "demo-1", frames=half, end=False)
         summary = collector.wait_summary("demo-1")
     assert as_dicts(summary.boundaries) == expected == as_dicts(collector.boundaries)
@@ -143,7 +155,10 @@ def test_a_feature_service_restart_mid_demonstration_finishes_the_open_one(
     half = frames[: len(frames) // 2]
     old = FeaturePublisher(first)
     try:
-        with caplog.at_level(logging.INFO), segmenter_running(service, FAST):
+        with (
+            caplog.at_level(logging.INFO, logger="apprentice.segmenter"),
+            segmenter_running(service, FAST),
+        ):
             old.play(synthetic, "demo-1", frames=half, end=False)
             assert wait_until(lambda: bool(collector.boundaries))
             old.close()  # the feature service dies mid-demonstration ...
@@ -178,7 +193,10 @@ def test_frames_moving_on_without_demo_ended_finish_the_demonstration(
     service, publisher, collector = bus
     synthetic, frames = demo()
     half, rest = frames[: len(frames) // 2], frames[len(frames) // 2 :]
-    with caplog.at_level(logging.INFO), segmenter_running(service, FAST):
+    with (
+        caplog.at_level(logging.INFO, logger="apprentice.segmenter"),
+        segmenter_running(service, FAST),
+    ):
         publisher.play(synthetic, "demo-1", frames=half, end=False)  # DemoEnded lost
         for frame in rest[:10]:
             publisher.frame(msgspec.structs.replace(frame, demo=None))
@@ -195,7 +213,10 @@ def test_frames_before_their_demo_started_are_held_and_specs_stand_in_for_a_lost
     expected = as_dicts(batch_boundaries(synthetic, frames))
     # A grace long enough that demo-1's DemoStarted, sent after its frames, is in time.
     config = SegmenterConfig(robot="r1", end_grace=1.5)
-    with caplog.at_level(logging.INFO), segmenter_running(service, config):
+    with (
+        caplog.at_level(logging.INFO, logger="apprentice.segmenter"),
+        segmenter_running(service, config),
+    ):
         # demo-1: every frame first, DemoStarted after (as history can deliver them).
         for frame in frames:
             publisher.frame(frame)
@@ -221,7 +242,10 @@ def test_an_end_without_start_or_frames_publishes_no_summary(
 ) -> None:
     service, publisher, collector = bus
     synthetic, frames = demo()
-    with caplog.at_level(logging.INFO), segmenter_running(service, FAST):
+    with (
+        caplog.at_level(logging.INFO, logger="apprentice.segmenter"),
+        segmenter_running(service, FAST),
+    ):
         publisher.end("demo-0", 5.0, 50)  # its start and frames are long gone
         publisher.play(synthetic, "demo-1", frames=frames)
         collector.wait_summary("demo-1")

@@ -91,6 +91,8 @@ class Running:
     stops: dict[str, threading.Event] = field(default_factory=dict)
     logs: list[IO[bytes]] = field(default_factory=list)
     errors: dict[str, BaseException] = field(default_factory=dict)
+    #: Logger levels changed for in-process services, restored when the run stops.
+    levels: dict[str, int] = field(default_factory=dict)
 
     def check(self) -> None:
         """Raise if a service has died (a process exited, a thread raised)."""
@@ -120,6 +122,8 @@ def start(launch: Launch, in_process: bool = False) -> Iterator[Running]:
     finally:
         _stop_all(running)
         session.close()
+        for name, level in running.levels.items():  # leave the process's logging as it was
+            logging.getLogger(name).setLevel(level)
 
 
 def _start_process(running: Running, name: str, argv: list[str], log_dir: Path) -> None:
@@ -141,7 +145,9 @@ def _start_thread(running: Running, name: str, argv: list[str]) -> None:
     session_opts, run = inprocess.prepare(name, argv)
     # No basicConfig runs for a thread: give the service's logger the level its flag asks.
     level = argv[argv.index("--log-level") + 1] if "--log-level" in argv else "WARNING"
-    logging.getLogger(f"apprentice.{name}").setLevel(level)
+    logger = logging.getLogger(f"apprentice.{name}")
+    running.levels.setdefault(logger.name, logger.level)
+    logger.setLevel(level)
     service_session = open_session(session_opts)
 
     def body() -> None:
