@@ -47,3 +47,16 @@ def test_floor_is_carried_by_params_and_named_option() -> None:
     assert NAMED["step-floor"].params.min_step == 0.1
     with pytest.raises(SegmenterError, match=r"min_step must be a fraction"):
         Segmenter([SPEC], min_step=1.5)
+
+
+def test_both_commands_take_the_option_with_the_same_flags() -> None:
+    from protocol.errors import ApprenticeError
+    from services.segmenter import cli as service_cli
+    from services.segmenter import offline
+
+    config = service_cli.config_from_args(service_cli.build_parser().parse_args(["--step-floor"]))
+    assert config.params.min_step == 0.1
+    assert offline.parse_config(["x.jsonl", "--step-floor", "0.2"]).params.min_step == 0.2
+    assert offline.parse_config(["x.jsonl"]).params.min_step == 0.0  # the paper by default
+    with pytest.raises(ApprenticeError, match="--step-floor must be a fraction"):
+        service_cli.config_from_args(service_cli.build_parser().parse_args(["--step-floor", "2"]))

@@ -7,11 +7,7 @@ import logging
 import sys
 from collections.abc import Sequence
 
-import msgspec
-
 from protocol import keys
-from protocol.errors import ApprenticeError
-from protocol.messages import SegmenterParams
 from protocol.session import (
     add_zenoh_arguments,
     open_session,
@@ -19,6 +15,7 @@ from protocol.session import (
     stop_event,
     wait_for_peers,
 )
+from services.segmenter.params import add_param_arguments, params_from_args
 from services.segmenter.service import SegmenterConfig, run
 from services.watch import HelpFormatter
 
@@ -27,7 +24,6 @@ LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``apprentice segmenter``."""
-    defaults = SegmenterParams()
     config = SegmenterConfig()
     parser = argparse.ArgumentParser(
         prog="apprentice segmenter",
@@ -42,27 +38,6 @@ def build_parser() -> argparse.ArgumentParser:
         default="r1",
         metavar="ID|*",
         help="robot to serve, or '*' for every robot on the bus",
-    )
-    parser.add_argument(
-        "--window",
-        type=int,
-        default=defaults.window,
-        metavar="N",
-        help="samples in the sliding variance window (the paper's value is the default)",
-    )
-    parser.add_argument(
-        "--tolerance",
-        type=float,
-        default=defaults.tolerance,
-        metavar="S",
-        help="seconds within which candidates of different features agree on one boundary",
-    )
-    parser.add_argument(
-        "--min-agree",
-        type=int,
-        default=defaults.min_agree,
-        metavar="K",
-        help="different features whose candidates must agree (drops where fewer hold data)",
     )
     parser.add_argument(
         "--idle-timeout",
@@ -83,22 +58,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--log-level", default="INFO", type=str.upper, choices=LOG_LEVELS, help="log verbosity"
     )
+    add_param_arguments(parser)
     add_zenoh_arguments(parser)
     return parser
 
 
 def config_from_args(args: argparse.Namespace) -> SegmenterConfig:
     """The typed config of parsed arguments; a bad value raises ApprenticeError saying why."""
-    try:
-        params = msgspec.convert(
-            {"window": args.window, "tolerance": args.tolerance, "min_agree": args.min_agree},
-            SegmenterParams,
-        )
-    except msgspec.ValidationError as exc:
-        raise ApprenticeError(
-            f"invalid segmenter parameter: {exc} (expected window 2..1000, tolerance in "
-            "(0, 1000] seconds, min-agree 1..64)"
-        ) from None
+    params = params_from_args(args)
     keys.validate_robot(args.robot, wildcard=True)
     return SegmenterConfig(
         robot=args.robot,

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 
+from protocol.errors import ApprenticeError
 from protocol.messages import SegmenterParams
 from services.segmenter.options import STEP_FLOOR
 
@@ -52,16 +53,27 @@ def add_param_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def params_from_args(args: argparse.Namespace, parser: argparse.ArgumentParser) -> SegmenterParams:
-    """The :class:`SegmenterParams` of parsed flags; a bad value exits with a usage error."""
+def params_from_args(
+    args: argparse.Namespace, parser: argparse.ArgumentParser | None = None
+) -> SegmenterParams:
+    """The :class:`SegmenterParams` of parsed flags.
+
+    A bad value exits with a usage error through ``parser``, or, without one, raises
+    :class:`ApprenticeError` saying what was expected.
+    """
+    problems = []
     if not 2 <= args.window <= 1000:
-        parser.error(f"--window must be 2..1000 samples, got {args.window}")
+        problems.append(f"--window must be 2..1000 samples, got {args.window}")
     if not 0.0 < args.tolerance <= 1000.0:
-        parser.error(f"--tolerance must be in (0, 1000] seconds, got {args.tolerance}")
+        problems.append(f"--tolerance must be in (0, 1000] seconds, got {args.tolerance}")
     if not 1 <= args.min_agree <= 64:
-        parser.error(f"--min-agree must be 1..64 features, got {args.min_agree}")
+        problems.append(f"--min-agree must be 1..64 features, got {args.min_agree}")
     if not 0.0 <= args.step_floor <= 1.0:
-        parser.error(f"--step-floor must be a fraction in [0, 1], got {args.step_floor}")
+        problems.append(f"--step-floor must be a fraction in [0, 1], got {args.step_floor}")
+    if problems:
+        if parser is not None:
+            parser.error("; ".join(problems))
+        raise ApprenticeError("invalid segmenter parameter: " + "; ".join(problems))
     return SegmenterParams(
         window=args.window,
         tolerance=args.tolerance,
