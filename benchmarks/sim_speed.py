@@ -1,6 +1,6 @@
 """Headless simulation speed with every sensor on, as a multiple of real time.
 
-Run: ``/work/venv/bin/python benchmarks/sim.py [--seconds 60]``
+Run: ``/work/venv/bin/python benchmarks/sim_speed.py [--seconds 60]``
 
 For each world the robot drives a long waypoint route while, as the robot service does,
 a state message is built and encoded at 20 Hz and detections and a laser scan at 10 Hz.
