@@ -6,9 +6,7 @@ measures, in the same run: painting the single-room map with a long driven path,
 planned path and boundary marks, at 80x24 and at 200x60; and decoding one RobotState,
 the baseline every console pays per message anyway.
 
-    /work/venv/bin/python benchmarks/console_paint.py
-
-(``-P``: benchmarks/sim_speed.py must not shadow the ``sim`` package.)
+    python benchmarks/console_paint.py
 """
 
 from __future__ import annotations
