@@ -25,7 +25,7 @@ from test_segmenter_service_support import (
 from protocol import keys
 from protocol.messages import Boundary
 from protocol.session import ZenohOptions, open_session, wait_for_peers
-from services.segmenter.service import SegmenterConfig
+from services.segmenter.service import SegmenterConfig, cached_events, cached_frames
 from services.segmenter.synthetic import make_demo
 
 
@@ -185,6 +185,53 @@ def test_one_segmenter_serves_every_robot_with_a_token_each(
         assert tokens == {keys.alive_key(r, "segmenter") for r in robots}
     finally:
         liveliness.undeclare()
+        for robot in robots:
+            publishers[robot].close()
+            collectors[robot].close()
+
+
+def test_cached_frames_and_events_fetch_the_feature_service_caches(
+    peers: Callable[[], zenoh.Session],
+) -> None:
+    synthetic = make_demo(2, duration=30.0)
+    service, feature = peers(), peers()
+    publisher = FeaturePublisher(feature)
+    try:
+        sent = publisher.play(synthetic, "demo-1")
+        got = cached_frames(service, "r1", "demo-1", sent[-1].t)
+        assert [msgspec.to_builtins(f) for f in got] == [msgspec.to_builtins(f) for f in sent]
+        events = cached_events(service, "r1")
+        assert [(type(e).__name__, e.demo) for e in events] == [
+            ("DemoStarted", "demo-1"),
+            ("DemoEnded", "demo-1"),
+        ]
+        # Nothing cached for that robot: an empty answer after the timeout, no error.
+        assert cached_frames(service, "r9", "demo-1", 0.0, timeout=0.3) == []
+    finally:
+        publisher.close()
+
+
+def test_a_segmenter_started_in_the_middle_of_a_burst_misses_no_frame(
+    peers: Callable[[], zenoh.Session],
+) -> None:
+    # Frames published while the segmenter subscribes: zenoh 1.10's advanced subscriber
+    # can then drop the history a live frame overtook; the service fetches it again.
+    robots = [f"b{n}" for n in range(4)]
+    demos = {robot: make_demo(40 + n, duration=60.0) for n, robot in enumerate(robots)}
+    service, feature, watcher = peers(), peers(), peers()
+    collectors = {robot: Collector(watcher, robot) for robot in robots}
+    publishers = {robot: FeaturePublisher(feature, robot) for robot in robots}
+    try:
+        with segmenter_running(service, SegmenterConfig(robot="*")):
+            for robot in robots:
+                publishers[robot].play(demos[robot], "demo-1")
+            for robot in robots:
+                frames = list(demos[robot].frames(robot=robot, demo="demo-1"))
+                summary = collectors[robot].wait_summary("demo-1")
+                expected = as_dicts(batch_boundaries(demos[robot], frames))
+                assert as_dicts(summary.boundaries) == expected, robot
+                assert as_dicts(collectors[robot].boundaries) == expected, robot
+    finally:
         for robot in robots:
             publishers[robot].close()
             collectors[robot].close()

@@ -16,11 +16,13 @@ from protocol.messages import (
     DemoEnded,
     DemoStarted,
     DemoSummary,
+    FeatureFrame,
     SegmenterParams,
 )
+from services.segmenter.bookkeeping import Throttle, TrackerSettings
 from services.segmenter.core import Segmenter, boundary_message
 from services.segmenter.synthetic import make_demo
-from services.segmenter.tracker import RobotTracker, Throttle, TrackerSettings
+from services.segmenter.tracker import RobotTracker
 
 SYNTHETIC = make_demo(9, duration=60.0)
 FRAMES = list(SYNTHETIC.frames(demo="demo-1"))
@@ -48,6 +50,24 @@ class Sink:
 
     def summary(self, robot: str, message: DemoSummary) -> None:
         self.summaries.append(message)
+
+
+class Cache:
+    """Stands in for the feature service's caches: what they hold, and who asked."""
+
+    def __init__(
+        self, frames: list[FeatureFrame], events: list[DemoStarted | DemoEnded] | None = None
+    ) -> None:
+        self._frames = frames
+        self._events = events or []
+        self.asked: list[tuple[str, str, float]] = []
+
+    def frames(self, robot: str, demo: str, until_t: float) -> list[FeatureFrame]:
+        self.asked.append((robot, demo, until_t))
+        return self._frames
+
+    def events(self, robot: str) -> list[DemoStarted | DemoEnded]:
+        return self._events
 
 
 def tracker(**settings: Any) -> tuple[RobotTracker, Sink]:
@@ -156,3 +176,46 @@ def test_a_missing_feature_counts_as_no_data() -> None:
         track.on_frame(frame, 0.0)
     track.on_ended(ENDED, 0.0)
     assert [msgspec.to_builtins(b) for b in sink.summaries[0].boundaries] == EXPECTED
+
+
+def test_first_frames_the_subscription_missed_are_fetched_before_any_boundary() -> None:
+    history = Cache(FRAMES[:250])  # the cache, as far as the fetch went
+    sink = Sink()
+    log = logging.getLogger("apprentice.segmenter")
+    track = RobotTracker("r1", TrackerSettings(), sink, Throttle(log), history)
+    track.on_started(STARTED, 0.0)
+    for frame in FRAMES[200:]:  # the first 200 never came through
+        track.on_frame(frame, 0.0)
+    track.on_ended(ENDED, 0.0)
+    assert history.asked == [("r1", "demo-1", FRAMES[200].t)]
+    assert [msgspec.to_builtins(b) for b in sink.boundaries] == EXPECTED
+    assert [msgspec.to_builtins(b) for b in sink.summaries[0].boundaries] == EXPECTED
+
+
+def test_without_the_missed_frames_it_segments_the_rest_and_says_so(
+    caplog: pytest.LogCaptureFixture,
+) -> None:
+    sink = Sink()
+    log = logging.getLogger("apprentice.segmenter")
+    track = RobotTracker("r1", TrackerSettings(), sink, Throttle(log), Cache([]))
+    with caplog.at_level(logging.WARNING):
+        track.on_started(STARTED, 0.0)
+        for frame in FRAMES[200:]:
+            track.on_frame(frame, 0.0)
+        track.on_ended(ENDED, 0.0)
+        track.tick(TrackerSettings().end_grace)  # 200 frames short: it waits, then gives up
+    assert "but its first frame here is at t=20.00" in caplog.text
+    assert "200 frames never arrived" in caplog.text
+    assert sink.summaries[0].t_start == 0.0
+
+
+def test_a_lost_start_and_end_are_found_in_the_cache() -> None:
+    sink = Sink()
+    log = logging.getLogger("apprentice.segmenter")
+    cache = Cache([], [STARTED, ENDED])
+    track = RobotTracker("r1", TrackerSettings(start_grace=2.0), sink, Throttle(log), cache)
+    for frame in FRAMES:  # neither DemoStarted nor DemoEnded came through
+        track.on_frame(frame, 0.0)
+    track.tick(2.0)
+    assert [msgspec.to_builtins(b) for b in sink.summaries[0].boundaries] == EXPECTED
+    assert sink.summaries[0].t_end == ENDED.t

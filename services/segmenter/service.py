@@ -13,7 +13,8 @@ robot. Out per robot:
 - ``candidates_key``: every candidate point (plain publisher);
 - ``boundaries_key``: every boundary as soon as the core is certain of it (advanced
   publisher: cache of ``boundary_cache`` samples, reliable, blocking, publisher detection,
-  miss detection with heartbeat) so a late subscriber gets the whole demonstration;
+  miss detection with a sporadic heartbeat) so a late subscriber gets the whole
+  demonstration;
 - ``demo_key``: a ``DemoSummary`` when a demonstration finishes (advanced publisher with
   history);
 - a liveliness token ``alive_key(robot, "segmenter")``; serving ``*``, one per robot seen
@@ -54,12 +55,17 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
-from services.segmenter.tracker import RobotTracker, Throttle, TrackerSettings
+from services.segmenter.bookkeeping import Throttle, TrackerSettings
+from services.segmenter.tracker import RobotTracker
 
 log = logging.getLogger("apprentice.segmenter")
 
 #: How often the wall-clock rules (idle timeout, grace periods) are checked, seconds.
 TICK = 0.1
+#: How long the service waits for cached frames or events it asks for again (_cached).
+HISTORY_TIMEOUT = 2.0
+#: A pause this long in a history burst ends it, seconds.
+HISTORY_QUIET = 0.3
 
 
 @dataclass(frozen=True)
@@ -89,7 +95,9 @@ class _RobotOutputs:
     """The publishers and the liveliness token of one served robot."""
 
     def __init__(self, session: zenoh.Session, robot: str, config: SegmenterConfig) -> None:
-        miss = zext.MissDetectionConfig(heartbeat=config.heartbeat, sporadic_heartbeat=None)
+        # Sporadic: a heartbeat only in periods with something new, so an idle robot of a
+        # '*' segmenter costs nothing, and a lost last sample is still detected.
+        miss = zext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=config.heartbeat)
         self.candidates = session.declare_publisher(
             keys.candidates_key(robot),
             encoding=JSON,
@@ -170,6 +178,7 @@ class _Service:
 
     def __init__(self, session: zenoh.Session, config: SegmenterConfig) -> None:
         self.config = config
+        self.history = _History(session)
         self.outbox = _Outbox(session, config)
         self.throttle = Throttle(log)
         self.settings = TrackerSettings(
@@ -185,7 +194,7 @@ class _Service:
         if found is None:
             self.outbox.outputs(robot)  # token and publishers before any output
             found = self.trackers[robot] = RobotTracker(
-                robot, self.settings, self.outbox, self.throttle
+                robot, self.settings, self.outbox, self.throttle, self.history
             )
         return found
 
@@ -239,6 +248,95 @@ class _Service:
     def tick(self, now: float) -> None:
         for tracker in self.trackers.values():
             tracker.tick(now)
+
+
+def cached_frames(
+    session: zenoh.Session,
+    robot: str,
+    demo: str,
+    until_t: float,
+    timeout: float = HISTORY_TIMEOUT,
+) -> list[FeatureFrame]:
+    """The frames of ``robot`` still in the feature service's cache, in publication order.
+
+    Stops as soon as a frame of ``demo`` at or after ``until_t`` is in, or after ``timeout``.
+    """
+    frames: list[FeatureFrame] = []
+
+    def take(payload: bytes) -> bool:
+        try:
+            frame = decode(payload, FeatureFrame)
+        except ProtocolError:
+            return False  # the live subscription logs it
+        frames.append(frame)
+        return frame.demo == demo and frame.t >= until_t
+
+    _cached(session, keys.features_key(robot), take, timeout)
+    return frames
+
+
+def cached_events(
+    session: zenoh.Session, robot: str, timeout: float = HISTORY_TIMEOUT
+) -> list[DemoStarted | DemoEnded]:
+    """The demonstration events of ``robot`` still in the feature service's cache."""
+    events: list[DemoStarted | DemoEnded] = []
+
+    def take(payload: bytes) -> bool:
+        try:
+            event = decode(payload, DemoEvent)
+        except ProtocolError:
+            return False
+        if isinstance(event, DemoStarted | DemoEnded):
+            events.append(event)
+        return False  # no last one to wait for: until the history goes quiet
+
+    _cached(session, keys.demo_key(robot), take, timeout)
+    return events
+
+
+def _cached(
+    session: zenoh.Session, key: str, take: Callable[[bytes], bool], timeout: float
+) -> None:
+    """Feed ``take`` the history of ``key`` until it returns True, goes quiet, or ``timeout``.
+
+    A short-lived advanced subscriber with history asks (the caches' own query keys are
+    zenoh-ext internals). Blocks the calling thread, so it is called from the service's
+    worker, never from a Zenoh callback.
+    """
+    raw: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    subscriber = zext.declare_advanced_subscriber(
+        session,
+        key,
+        lambda sample: raw.put(sample.payload.to_bytes()),
+        history=zext.HistoryConfig(detect_late_publishers=True),
+    )
+    deadline = time.monotonic() + timeout
+    got_any = False
+    try:
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                # History comes in one burst: once some came, a pause means it is over.
+                payload = raw.get(timeout=min(left, HISTORY_QUIET) if got_any else left)
+            except queue.Empty:
+                break
+            got_any = True
+            if take(payload):
+                break
+    finally:
+        subscriber.undeclare()
+
+
+class _History:
+    """The service's side of :class:`~services.segmenter.bookkeeping.History`."""
+
+    def __init__(self, session: zenoh.Session) -> None:
+        self._session = session
+
+    def frames(self, robot: str, demo: str, until_t: float) -> list[FeatureFrame]:
+        return cached_frames(self._session, robot, demo, until_t)
+
+    def events(self, robot: str) -> list[DemoStarted | DemoEnded]:
+        return cached_events(self._session, robot)
 
 
 def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) -> None:

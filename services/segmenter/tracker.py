@@ -13,9 +13,13 @@ Bad input, each handled with one (throttled) warning, never an exception:
   values are dropped, the announced ones are kept (they are still valid measurements);
   a feature of the spec missing from a frame counts as "no valid data", as ``None`` does;
 - a frame the core still refuses: dropped;
+- the first frames of a demonstration missing (the subscription can lose history that a
+  live frame overtook): fetched again from the feature service's cache before any
+  boundary of it goes out, so the numbering stays that of a complete run;
 - frames of a demonstration whose ``DemoStarted`` has not arrived (history delivered out
-  of order): held until it arrives; after ``start_grace`` the latest ``FeatureSpecs``
-  naming that demonstration stands in for it, else the frames are dropped;
+  of order): held until it arrives; after ``start_grace`` it (and its ``DemoEnded``) is
+  looked up in the feature service's cache, else the latest ``FeatureSpecs`` naming that
+  demonstration stands in for it, else the frames are dropped;
 - no frame of an open demonstration for ``idle_timeout`` wall seconds: finished,
   summary published, logged as timed out;
 - the feature service restarted mid-demonstration (its frame ``seq`` went back), or frames
@@ -30,14 +34,12 @@ import logging
 from collections import Counter, OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
 
 import msgspec
 
 from protocol.errors import ApprenticeError
 from protocol.messages import (
     Boundary,
-    Candidate,
     DemoEnded,
     DemoStarted,
     DemoSummary,
@@ -46,6 +48,7 @@ from protocol.messages import (
     FeatureSpecs,
     SegmenterParams,
 )
+from services.segmenter.bookkeeping import History, Outbox, Throttle, TrackerSettings
 from services.segmenter.core import (
     BoundaryPoint,
     Segmenter,
@@ -57,54 +60,12 @@ from services.segmenter.core import (
 
 log = logging.getLogger("apprentice.segmenter")
 
+#: How many times a tracker asks for the cached frames a subscription missed.
+HISTORY_ATTEMPTS = 3
 #: How many finished demonstration ids a tracker remembers, to drop their late frames.
 FINISHED_MEMORY = 4096
 #: How many starts of already-finished ids are kept in case the feature service restarted.
 STASHED_STARTS = 16
-
-
-class Outbox(Protocol):
-    """Where a tracker sends what the segmentation produced (the service publishes it)."""
-
-    def candidate(self, robot: str, message: Candidate) -> None:
-        """A candidate point of one feature."""
-
-    def boundary(self, robot: str, message: Boundary) -> None:
-        """A boundary the core is certain of."""
-
-    def summary(self, robot: str, message: DemoSummary) -> None:
-        """The account of a finished demonstration."""
-
-
-@dataclass(frozen=True)
-class TrackerSettings:
-    """Segmentation parameters and the wall-clock limits of the bad-input rules."""
-
-    params: SegmenterParams = field(default_factory=SegmenterParams)
-    idle_timeout: float = 60.0
-    end_grace: float = 2.0
-    start_grace: float = 2.0
-    max_pending_frames: int = 100_000
-
-
-class Throttle:
-    """One warning per kind of trouble, then at most one per ``interval`` with a count."""
-
-    def __init__(self, logger: logging.Logger, interval: float = 10.0) -> None:
-        self._log = logger
-        self._interval = interval
-        self._last: dict[str, float] = {}
-        self._suppressed: Counter[str] = Counter()
-
-    def warn(self, kind: str, message: str, now: float) -> None:
-        """Log ``message`` unless a warning of ``kind`` went out less than ``interval`` ago."""
-        last = self._last.get(kind)
-        if last is not None and now - last < self._interval:
-            self._suppressed[kind] += 1
-            return
-        count = self._suppressed.pop(kind, 0)
-        self._log.warning("%s%s", message, f" ({count} more like it suppressed)" if count else "")
-        self._last[kind] = now
 
 
 @dataclass
@@ -134,9 +95,15 @@ class RobotTracker:
     """Every demonstration of one robot: which are open, their segmenters, their output."""
 
     def __init__(
-        self, robot: str, settings: TrackerSettings, outbox: Outbox, throttle: Throttle
+        self,
+        robot: str,
+        settings: TrackerSettings,
+        outbox: Outbox,
+        throttle: Throttle,
+        history: History | None = None,
     ) -> None:
         self.robot = robot
+        self._history = history
         self.settings = settings
         self._outbox = outbox
         self._throttle = throttle
@@ -298,6 +265,21 @@ class RobotTracker:
         self._check(demo, now)
 
     def _start_without_event(self, demo: _Demo, now: float) -> None:
+        cached = self._history.events(self.robot) if self._history is not None else []
+        mine = [event for event in cached if event.demo == demo.demo]
+        started = next((e for e in mine if isinstance(e, DemoStarted)), None)
+        if started is not None:
+            log.info(
+                "%s: the DemoStarted of %s did not come through the subscription; found it in "
+                "the feature service's cache",
+                self.robot,
+                demo.demo,
+            )
+            ended = next((e for e in mine if isinstance(e, DemoEnded)), None)
+            if ended is not None and demo.ended is None:
+                demo.ended, demo.ended_wall = ended, now
+            self._open(demo, started, now)
+            return
         specs = self._specs
         if specs is not None and specs.demo == demo.demo and demo.pending:
             log.warning(
@@ -417,6 +399,14 @@ class RobotTracker:
     # --- frames ------------------------------------------------------------------------------
 
     def _push(self, demo: _Demo, frame: FeatureFrame, now: float) -> None:
+        if demo.first_t is None:
+            demo.first_t = frame.t
+            if self._late(demo, frame.t):
+                self._recover(demo, frame, now)
+        self._feed(demo, frame, now)
+
+    def _feed(self, demo: _Demo, frame: FeatureFrame, now: float) -> None:
+        """Check one frame and hand it to the core."""
         assert demo.segmenter is not None and demo.started is not None
         if demo.last_t is not None and frame.t <= demo.last_t:
             why = "duplicate" if frame.t == demo.last_t else "out of order"
@@ -442,26 +432,54 @@ class RobotTracker:
         except ApprenticeError as exc:
             self._drop(demo, "refused", frame, str(exc), now)
             return
-        if demo.first_t is None:
-            demo.first_t = frame.t
-            self._check_joined_late(demo, frame)
         demo.last_t = frame.t
         demo.pushed += 1
         self._emit(demo, update)
 
-    def _check_joined_late(self, demo: _Demo, frame: FeatureFrame) -> None:
+    def _late(self, demo: _Demo, t: float) -> bool:
+        """Whether a first frame at ``t`` leaves out the start of ``demo``."""
         assert demo.started is not None
-        period = 1.0 / demo.started.rate
-        if frame.t > demo.started.t + 1.5 * period + 1e-6:
-            log.warning(
-                "%s: demonstration %s started at t=%.2f but its first frame here is at t=%.2f "
-                "(older frames are gone from the feature service's history): segmenting the "
-                "rest, boundary numbers may differ from a complete run",
+        return t > demo.started.t + 1.5 / demo.started.rate + 1e-6
+
+    def _recover(self, demo: _Demo, frame: FeatureFrame, now: float) -> None:
+        """The demonstration's first frames did not come: fetch them from the cache.
+
+        A subscription can miss them (the advanced subscriber of zenoh 1.10 drops history
+        older than a live sample that overtook it). They are fed before ``frame``, before
+        any boundary went out, so the numbering is that of a complete run.
+        """
+        assert demo.started is not None
+        earlier: list[FeatureFrame] = []
+        for _ in range(HISTORY_ATTEMPTS if self._history is not None else 0):
+            assert self._history is not None
+            cached = self._history.frames(self.robot, demo.demo, frame.t)
+            by_time = {f.t: f for f in cached if f.demo == demo.demo and f.t < frame.t}
+            earlier = [by_time[t] for t in sorted(by_time)]
+            if earlier and not self._late(demo, earlier[0].t):
+                break
+        if earlier and not self._late(demo, earlier[0].t):
+            log.info(
+                "%s: the first %d frames of demonstration %s (t=%.2f..%.2f) did not come "
+                "through the subscription; recovered them from the feature service's cache",
                 self.robot,
+                len(earlier),
                 demo.demo,
-                demo.started.t,
-                frame.t,
+                earlier[0].t,
+                earlier[-1].t,
             )
+            for old in earlier:
+                demo.received += 1
+                self._feed(demo, old, now)
+            return
+        log.warning(
+            "%s: demonstration %s started at t=%.2f but its first frame here is at t=%.2f "
+            "(older frames are gone from the feature service's history): segmenting the "
+            "rest, boundary numbers may differ from a complete run",
+            self.robot,
+            demo.demo,
+            demo.started.t,
+            frame.t,
+        )
 
     def _drop(
         self,

@@ -1,0 +1,77 @@
+"""What the segmenter service's tracker and its Zenoh wiring share.
+
+:class:`TrackerSettings` (the parameters and wall-clock limits), :class:`Outbox` (where a
+tracker's output goes), :class:`History` (how a tracker asks for what its subscriptions
+missed) and :class:`Throttle` (one warning per kind of trouble, not one per frame).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Protocol
+
+from protocol.messages import (
+    Boundary,
+    Candidate,
+    DemoEnded,
+    DemoStarted,
+    DemoSummary,
+    FeatureFrame,
+    SegmenterParams,
+)
+
+
+class History(Protocol):
+    """What the feature service's caches still hold, for what a subscription missed."""
+
+    def frames(self, robot: str, demo: str, until_t: float) -> list[FeatureFrame]:
+        """Cached frames of ``robot``, fetched until one of ``demo`` at or after ``until_t``."""
+
+    def events(self, robot: str) -> list[DemoStarted | DemoEnded]:
+        """Cached demonstration events of ``robot``."""
+
+
+class Outbox(Protocol):
+    """Where a tracker sends what the segmentation produced (the service publishes it)."""
+
+    def candidate(self, robot: str, message: Candidate) -> None:
+        """A candidate point of one feature."""
+
+    def boundary(self, robot: str, message: Boundary) -> None:
+        """A boundary the core is certain of."""
+
+    def summary(self, robot: str, message: DemoSummary) -> None:
+        """The account of a finished demonstration."""
+
+
+@dataclass(frozen=True)
+class TrackerSettings:
+    """Segmentation parameters and the wall-clock limits of the bad-input rules."""
+
+    params: SegmenterParams = field(default_factory=SegmenterParams)
+    idle_timeout: float = 60.0
+    end_grace: float = 2.0
+    start_grace: float = 2.0
+    max_pending_frames: int = 100_000
+
+
+class Throttle:
+    """One warning per kind of trouble, then at most one per ``interval`` with a count."""
+
+    def __init__(self, logger: logging.Logger, interval: float = 10.0) -> None:
+        self._log = logger
+        self._interval = interval
+        self._last: dict[str, float] = {}
+        self._suppressed: Counter[str] = Counter()
+
+    def warn(self, kind: str, message: str, now: float) -> None:
+        """Log ``message`` unless a warning of ``kind`` went out less than ``interval`` ago."""
+        last = self._last.get(kind)
+        if last is not None and now - last < self._interval:
+            self._suppressed[kind] += 1
+            return
+        count = self._suppressed.pop(kind, 0)
+        self._log.warning("%s%s", message, f" ({count} more like it suppressed)" if count else "")
+        self._last[kind] = now
