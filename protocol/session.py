@@ -14,14 +14,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import queue
 import signal
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
 import zenoh
+import zenoh.ext as zext
 
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import CommandReply, decode, encode
@@ -179,6 +182,44 @@ def wait_for_peers(session: zenoh.Session, *, settle: float = 0.3, timeout: floa
         if now - started >= timeout:
             return len(current)
         time.sleep(0.02)
+
+
+def fetch_history(
+    session: zenoh.Session,
+    key: str,
+    take: Callable[[bytes], bool],
+    *,
+    timeout: float = 2.0,
+    quiet: float = 0.3,
+) -> None:
+    """Feed ``take`` each payload the advanced publishers on ``key`` still cache.
+
+    Stops when ``take`` returns True, when the history burst pauses for ``quiet``
+    seconds, or after ``timeout``. For what a long-lived advanced subscriber missed: in
+    zenoh 1.10 it drops history that a live sample overtook while it was joining. A
+    short-lived advanced subscriber asks (the caches' own query keys are zenoh-ext
+    internals). Blocks the calling thread: never call it from a Zenoh callback.
+    """
+    raw: queue.SimpleQueue[bytes] = queue.SimpleQueue()
+    subscriber = zext.declare_advanced_subscriber(
+        session,
+        key,
+        lambda sample: raw.put(sample.payload.to_bytes()),
+        history=zext.HistoryConfig(detect_late_publishers=True),
+    )
+    deadline = time.monotonic() + timeout
+    got_any = False
+    try:
+        while (left := deadline - time.monotonic()) > 0:
+            try:
+                payload = raw.get(timeout=min(left, quiet) if got_any else left)
+            except queue.Empty:
+                break
+            got_any = True
+            if take(payload):
+                break
+    finally:
+        subscriber.undeclare()
 
 
 def _env_list(name: str) -> list[str]:

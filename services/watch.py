@@ -6,12 +6,15 @@ that joins late first prints what the publishers still hold in their caches (the
 current demonstration, and earlier ones as far as the caches reach), then the live
 events. Events are deduplicated (a restarted segmenter publishes a demonstration's
 boundaries again): boundaries by (robot, demo, index), lifecycle events by (robot, demo,
-kind). Missed samples (miss detection) are reported on stderr.
+kind). Missed samples (miss detection) are reported on stderr. Boundary k arriving
+before 1..k-1 (zenoh 1.10 can drop history a live sample overtook) makes the watcher
+fetch the cache once more, so they still print, in order.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import queue
@@ -20,6 +23,7 @@ import threading
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, TextIO
 
 import zenoh
@@ -38,6 +42,7 @@ from protocol.messages import (
 )
 from protocol.session import (
     add_zenoh_arguments,
+    fetch_history,
     open_session,
     options_from_args,
     stop_event,
@@ -142,7 +147,7 @@ def run(
     deadline = None if config.timeout is None else time.monotonic() + config.timeout
     # Joining late is the point: let gossip-found peers connect first, or their history
     # can be missed.
-    wait_for_peers(session)
+    wait_for_peers(session, timeout=min(2.0, config.timeout or 2.0))
     try:
         for key in (keys.demo_key(config.robot), keys.boundaries_key(config.robot)):
             subscriber = zext.declare_advanced_subscriber(
@@ -156,7 +161,9 @@ def run(
             subscribers.append(subscriber)
             listeners.append(subscriber.sample_miss_listener(missed(key)))
         log.info("watching boundaries and demonstration events of %s", config.robot)
-        return _print_loop(inbox, config, stop, deadline, out, err)
+        return _print_loop(
+            inbox, partial(cached_boundaries, session), config, stop, deadline, out, err
+        )
     finally:
         for listener in listeners:
             listener.undeclare()
@@ -176,9 +183,16 @@ class _Printer:
     :data:`SUMMARY_HOLD` the boundaries still missing are printed from the summary itself.
     """
 
-    def __init__(self, config: WatchConfig, out: TextIO) -> None:
+    def __init__(
+        self,
+        config: WatchConfig,
+        out: TextIO,
+        refetch: Callable[[str], list[Boundary]] | None = None,
+    ) -> None:
         self._config = config
         self._out = out
+        self._refetch = refetch
+        self._refetched: set[tuple[str, str]] = set()
         self.seen: set[tuple[str, str, str]] = set()
         self.boundaries = 0
         self._held: list[tuple[float, DemoSummary]] = []
@@ -187,6 +201,8 @@ class _Printer:
         """Print ``event`` unless it was printed before (or hold it, if a summary)."""
         if event_id(event) in self.seen:
             return
+        if isinstance(event, Boundary):
+            self._fill_gap(event)
         if isinstance(event, DemoSummary) and self._missing(event):
             self.seen.add(event_id(event))
             self._held.append((now + SUMMARY_HOLD, event))
@@ -205,6 +221,29 @@ class _Printer:
                 self._print(boundary)
             self._print(summary, force=True)
 
+    def _fill_gap(self, boundary: Boundary) -> None:
+        """Boundary k came but not 1..k-1: fetch them from the cache (once per demo).
+
+        Zenoh 1.10's advanced subscriber can drop history that a live sample overtook
+        while it was joining; the publisher's cache still has it.
+        """
+        demo = (boundary.robot, boundary.demo)
+        if self._refetch is None or demo in self._refetched:
+            return
+        earlier = {
+            (boundary.robot, boundary.demo, f"boundary {i}") for i in range(1, boundary.index)
+        }
+        if earlier <= self.seen:
+            return
+        self._refetched.add(demo)
+        cached = [
+            b
+            for b in self._refetch(boundary.robot)
+            if b.demo == boundary.demo and b.index < boundary.index
+        ]
+        for b in sorted(cached, key=lambda b: b.index):
+            self._print(b)
+
     def _missing(self, summary: DemoSummary) -> list[Boundary]:
         return [b for b in summary.boundaries if event_id(b) not in self.seen]
 
@@ -219,15 +258,29 @@ class _Printer:
             print("\n".join(format_event(event)), file=self._out, flush=True)
 
 
+def cached_boundaries(session: zenoh.Session, robot: str) -> list[Boundary]:
+    """The boundaries of ``robot`` still in the segmenter's cache."""
+    found: list[Boundary] = []
+
+    def take(payload: bytes) -> bool:
+        with contextlib.suppress(ProtocolError):
+            found.append(decode(payload, Boundary))
+        return False
+
+    fetch_history(session, keys.boundaries_key(robot), take)
+    return found
+
+
 def _print_loop(
     inbox: queue.SimpleQueue[tuple[str, str, Any]],
+    refetch: Callable[[str], list[Boundary]],
     config: WatchConfig,
     stop: threading.Event,
     deadline: float | None,
     out: TextIO,
     err: TextIO,
 ) -> int:
-    printer = _Printer(config, out)
+    printer = _Printer(config, out, refetch)
     while not stop.is_set():
         if config.count is not None and printer.boundaries >= config.count:
             break

@@ -120,6 +120,24 @@ def test_a_summary_that_overtakes_its_boundaries_waits_for_them() -> None:
     assert printer.boundaries == 3
 
 
+def test_a_boundary_ahead_of_its_predecessors_fetches_them_from_the_cache() -> None:
+    out = io.StringIO()
+    asked: list[str] = []
+    cache = [boundary(i, float(i)) for i in (1, 2, 3)] + [boundary(1, 1.0, "demo-0")]
+
+    def refetch(robot: str) -> list[Boundary]:
+        asked.append(robot)
+        return cache
+
+    printer = _Printer(WatchConfig(), out, refetch)
+    printer.event(boundary(4, 4.0), 0.0)  # history of 1..3 lost on the way in
+    printer.event(boundary(2, 2.0), 0.1)  # and a late duplicate
+    printer.event(boundary(6, 6.0), 0.2)  # 5 is lost for good: asked once per demo only
+    numbers = [line.split()[3] for line in out.getvalue().splitlines()]
+    assert numbers == ["1", "2", "3", "4", "6"]
+    assert asked == ["r1"]
+
+
 @contextmanager
 def watching(
     session: zenoh.Session, config: WatchConfig

@@ -54,7 +54,7 @@ from protocol.messages import (
     decode,
     encode,
 )
-from protocol.session import JSON
+from protocol.session import JSON, fetch_history
 from services.segmenter.bookkeeping import Throttle, TrackerSettings
 from services.segmenter.tracker import RobotTracker
 
@@ -62,7 +62,7 @@ log = logging.getLogger("apprentice.segmenter")
 
 #: How often the wall-clock rules (idle timeout, grace periods) are checked, seconds.
 TICK = 0.1
-#: How long the service waits for cached frames or events it asks for again (_cached).
+#: How long the service waits for cached frames or events it asks for again.
 HISTORY_TIMEOUT = 2.0
 #: A pause this long in a history burst ends it, seconds.
 HISTORY_QUIET = 0.3
@@ -271,7 +271,7 @@ def cached_frames(
         frames.append(frame)
         return frame.demo == demo and frame.t >= until_t
 
-    _cached(session, keys.features_key(robot), take, timeout)
+    fetch_history(session, keys.features_key(robot), take, timeout=timeout, quiet=HISTORY_QUIET)
     return frames
 
 
@@ -290,40 +290,8 @@ def cached_events(
             events.append(event)
         return False  # no last one to wait for: until the history goes quiet
 
-    _cached(session, keys.demo_key(robot), take, timeout)
+    fetch_history(session, keys.demo_key(robot), take, timeout=timeout, quiet=HISTORY_QUIET)
     return events
-
-
-def _cached(
-    session: zenoh.Session, key: str, take: Callable[[bytes], bool], timeout: float
-) -> None:
-    """Feed ``take`` the history of ``key`` until it returns True, goes quiet, or ``timeout``.
-
-    A short-lived advanced subscriber with history asks (the caches' own query keys are
-    zenoh-ext internals). Blocks the calling thread, so it is called from the service's
-    worker, never from a Zenoh callback.
-    """
-    raw: queue.SimpleQueue[bytes] = queue.SimpleQueue()
-    subscriber = zext.declare_advanced_subscriber(
-        session,
-        key,
-        lambda sample: raw.put(sample.payload.to_bytes()),
-        history=zext.HistoryConfig(detect_late_publishers=True),
-    )
-    deadline = time.monotonic() + timeout
-    got_any = False
-    try:
-        while (left := deadline - time.monotonic()) > 0:
-            try:
-                # History comes in one burst: once some came, a pause means it is over.
-                payload = raw.get(timeout=min(left, HISTORY_QUIET) if got_any else left)
-            except queue.Empty:
-                break
-            got_any = True
-            if take(payload):
-                break
-    finally:
-        subscriber.undeclare()
 
 
 class _History:
