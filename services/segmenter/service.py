@@ -340,11 +340,13 @@ def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) 
             subscribers.append(subscriber)
             listeners.append(subscriber.sample_miss_listener(missed(key)))
         log.info(
-            "segmenter for %s: window %d, tolerance %g s, min agree %d, idle timeout %g s",
+            "segmenter for %s: window %d, tolerance %g s, min agree %d, step floor %g, "
+            "idle timeout %g s",
             config.robot,
             config.params.window,
             config.params.tolerance,
             config.params.min_agree,
+            config.params.min_step,
             config.idle_timeout,
         )
         _loop(service, inbox, stop)
