@@ -25,6 +25,7 @@ import zenoh
 from protocol import keys
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, add_zenoh_arguments, open_session, options_from_args
+from services.logs import add_log_level_argument, setup_logging
 
 log = logging.getLogger("apprentice.health")
 
@@ -111,12 +112,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="S",
         help="seconds to wait, joining the bus included",
     )
-    p.add_argument(
-        "--log-level",
-        default="WARNING",
-        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-        help="logging threshold (to stderr)",
-    )
+    add_log_level_argument(p, default="WARNING")
     add_zenoh_arguments(p)
     return p
 
@@ -124,11 +120,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Check one service's liveliness; 0 when alive, 1 (with a message) when not."""
     args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    logging.basicConfig(
-        level=args.log_level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.log_level)
     config = HealthConfig(service=args.service, robot=args.robot, timeout=args.timeout)
     options = options_from_args(args)
     deadline = time.monotonic() + config.timeout

@@ -31,6 +31,7 @@ import zenoh
 from protocol import keys
 from protocol.errors import ApprenticeError
 from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
+from services.logs import add_log_level_argument, setup_logging
 from services.supervisor import ChildSpec, RestartPolicy, Supervisor
 
 log = logging.getLogger("apprentice.up")
@@ -334,12 +335,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="S",
         help="seconds after which a warning names the services not alive yet",
     )
-    p.add_argument(
-        "--log-level",
-        default="INFO",
-        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-        help="logging threshold of up and of every service (to stderr)",
-    )
+    add_log_level_argument(p)
     return p
 
 
@@ -366,11 +362,7 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, open the listening session and supervise until Ctrl-C or SIGTERM."""
     args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    logging.basicConfig(
-        level=args.log_level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.log_level)
     config = config_from_args(args)
     stop = stop_event()
     # A router, not a peer: it routes between its clients (see the module docstring).

@@ -48,10 +48,10 @@ from protocol.session import (
     stop_event,
     wait_for_peers,
 )
+from services.logs import add_log_level_argument, setup_logging
 
 log = logging.getLogger("apprentice.watch")
 
-LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 Event = Boundary | DemoStarted | DemoEnded | DemoSummary
 
@@ -350,9 +350,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="S",
         help="exit after S seconds (without it: run until Ctrl-C)",
     )
-    parser.add_argument(
-        "--log-level", default="WARNING", type=str.upper, choices=LOG_LEVELS, help="log verbosity"
-    )
+    add_log_level_argument(parser, default="WARNING")
     add_zenoh_arguments(parser)
     return parser
 
@@ -360,11 +358,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, join the bus and print events; 1 if ``--count`` was not reached."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=args.log_level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.log_level)
     config = WatchConfig(robot=args.robot, json=args.json, count=args.count, timeout=args.timeout)
     stop = stop_event()
     with open_session(options_from_args(args)) as session:

@@ -19,6 +19,7 @@ from services.demo.evaluate import Outcome, evaluate
 from services.demo.score import DEFAULT_MARGIN
 from services.demo.teacher import Progress, TeacherConfig, run_teacher
 from services.demo.worlds import places as world_places
+from services.logs import add_log_level_argument, setup_logging
 
 log = logging.getLogger("apprentice.demo")
 
@@ -81,18 +82,9 @@ def parse(argv: Sequence[str]) -> DemoConfig:
         choices=("DEBUG", "INFO", "WARNING", "ERROR"),
         help="log level of the started services (their logs go to OUT/<scenario>/logs)",
     )
-    parser.add_argument(
-        "--log-level",
-        default="INFO",
-        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-        help="this command's log level",
-    )
+    add_log_level_argument(parser)
     args = parser.parse_args(list(argv))
-    logging.basicConfig(
-        level=args.log_level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.log_level)
     if args.scenario != "all" and args.scenario not in names:
         parser.error(
             f"unknown scenario {args.scenario!r}: expected one of {', '.join(names)} or all"

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import os
 import re
 import sys
@@ -15,6 +14,7 @@ from protocol.errors import ApprenticeError
 from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
 from services.features.registry import STATIC_FEATURES
 from services.features.service import FeaturesConfig, run
+from services.logs import add_log_level_argument, setup_logging
 
 #: The scan comes at 10 Hz; a frame needs a scan of its own tick, so no faster than that.
 MAX_RATE = 10.0
@@ -58,12 +58,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="DIR",
         help="where demonstration feature logs are written [env APPRENTICE_LOG_DIR]",
     )
-    p.add_argument(
-        "--log-level",
-        default="INFO",
-        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-        help="logging threshold (to stderr)",
-    )
+    add_log_level_argument(p)
     add_zenoh_arguments(p)
     return p
 
@@ -92,11 +87,7 @@ def config_from_args(args: argparse.Namespace) -> FeaturesConfig:
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, open the Zenoh session and serve features until SIGINT/SIGTERM."""
     args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    logging.basicConfig(
-        level=args.log_level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.log_level)
     config = config_from_args(args)
     stop = stop_event()
     with open_session(options_from_args(args)) as session:

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -11,6 +10,7 @@ from pathlib import Path
 from protocol import keys
 from protocol.errors import KeyError_
 from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
+from services.logs import add_log_level_argument, setup_logging
 from services.mirror.outputs import OutputConfig
 from services.mirror.service import MirrorConfig, run
 
@@ -122,12 +122,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="S",
         help="seconds between asks for a robot's map until it answers (default: 1)",
     )
-    p.add_argument(
-        "--log-level",
-        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-        default="INFO",
-        help="log level of the lines written to stderr (default: INFO)",
-    )
+    add_log_level_argument(p)
     add_zenoh_arguments(p)
     return p
 
@@ -150,11 +145,7 @@ def config_from_args(args: argparse.Namespace) -> MirrorConfig:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the mirror until SIGINT or SIGTERM; 0 on a clean stop."""
     args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    logging.basicConfig(
-        level=args.log_level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.log_level)
     config = config_from_args(args)
     stop = stop_event()
     with open_session(options_from_args(args)) as session:

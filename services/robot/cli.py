@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 from collections.abc import Sequence
 
 from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
+from services.logs import add_log_level_argument, setup_logging
 from services.robot.config import RobotConfig
 from sim.robot import MAX_SPEED
 from sim.worlds import WORLDS
@@ -52,12 +52,7 @@ def parser() -> argparse.ArgumentParser:
         metavar="V",
         help=f"driving speed between waypoints, m/s (top speed {MAX_SPEED})",
     )
-    p.add_argument(
-        "--log-level",
-        default="INFO",
-        choices=("DEBUG", "INFO", "WARNING", "ERROR"),
-        help="log level (to stderr)",
-    )
+    add_log_level_argument(p)
     add_zenoh_arguments(p)
     return p
 
@@ -65,11 +60,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, open the session and run the robot until SIGINT/SIGTERM."""
     args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    logging.basicConfig(
-        level=args.log_level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.log_level)
     config = RobotConfig(
         world=args.world,
         robot=args.robot,

@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import logging
-import sys
 from collections.abc import Sequence
 
 from protocol import keys
@@ -15,11 +13,10 @@ from protocol.session import (
     stop_event,
     wait_for_peers,
 )
+from services.logs import add_log_level_argument, setup_logging
 from services.segmenter.params import add_param_arguments, params_from_args
 from services.segmenter.service import SegmenterConfig, run
 from services.watch import HelpFormatter
-
-LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -55,9 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="wall seconds to wait for late frames after DemoEnded, or for DemoEnded after the "
         "frames moved on, before finishing a demonstration",
     )
-    parser.add_argument(
-        "--log-level", default="INFO", type=str.upper, choices=LOG_LEVELS, help="log verbosity"
-    )
+    add_log_level_argument(parser)
     add_param_arguments(parser)
     add_zenoh_arguments(parser)
     return parser
@@ -78,11 +73,7 @@ def config_from_args(args: argparse.Namespace) -> SegmenterConfig:
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, join the bus and serve until SIGINT or SIGTERM."""
     args = build_parser().parse_args(argv)
-    logging.basicConfig(
-        level=args.log_level,
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
+    setup_logging(args.log_level)
     config = config_from_args(args)
     stop = stop_event()
     with open_session(options_from_args(args)) as session:

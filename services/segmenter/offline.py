@@ -25,12 +25,11 @@ from protocol.messages import (
     SegmenterParams,
     encode,
 )
+from services.logs import add_log_level_argument, setup_logging
 from services.segmenter.core import Result, Segmenter, boundary_message, segments_of
 from services.segmenter.params import add_param_arguments, params_from_args
 
 log = logging.getLogger("apprentice.segmenter")
-
-LOG_LEVELS = ("DEBUG", "INFO", "WARNING", "ERROR")
 
 
 class SegmentError(ApprenticeError):
@@ -200,7 +199,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="print one JSON object (a demo-summary message: boundaries, segments, params)",
     )
     add_param_arguments(parser)
-    parser.add_argument("--log-level", default="INFO", choices=LOG_LEVELS, help="stderr log level")
+    add_log_level_argument(parser)
     return parser
 
 
@@ -208,9 +207,7 @@ def parse_config(argv: Sequence[str]) -> SegmentConfig:
     """Arguments to a config; bad parameter values exit with a usage message."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=args.log_level, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s"
-    )
+    setup_logging(args.log_level)
     params = params_from_args(args, parser)
     return SegmentConfig(path=args.file, params=params, json=args.json)
 
