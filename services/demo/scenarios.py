@@ -85,10 +85,15 @@ class Enters:
 
 @dataclass(frozen=True)
 class Near:
-    """Fires when the robot's centre comes within ``radius`` metres of the place ``place``."""
+    """Fires when the robot's centre comes within ``radius`` metres of the place ``place``.
+
+    With ``after``, only once the script step of that name has completed (the robot may
+    pass near the place earlier on its way somewhere else).
+    """
 
     place: str
     radius: float
+    after: str | None = None
 
 
 Trigger = Done | Enters | Near
@@ -140,10 +145,17 @@ class Scenario:
                 raise ApprenticeError(
                     f"scenario {self.name!r}: part {part.label!r} needs a trigger"
                 )
-            if isinstance(part.begins, Done) and part.begins.step not in names:
+            step = (
+                part.begins.step
+                if isinstance(part.begins, Done)
+                else part.begins.after
+                if isinstance(part.begins, Near)
+                else None
+            )
+            if step is not None and step not in names:
                 raise ApprenticeError(
                     f"scenario {self.name!r}: part {part.label!r} waits for step "
-                    f"{part.begins.step!r}, expected one of {', '.join(sorted(names))}"
+                    f"{step!r}, expected one of {', '.join(sorted(names))}"
                 )
 
 
@@ -229,14 +241,31 @@ ZIGZAG = Scenario(
 )
 
 # --- pick-and-place (defaults of sim.worlds.pick_and_place) --------------------------------
-# Boxes: red-1 (2, 1.8), red-2 (8.2, 6.2), blue-1 (8.2, 1.8), blue-2 (2, 6.2); start
-# (5, 3.2) facing west, red-1 in view. The camera sees 60 degrees and 4 m; a held box is
-# never reported. The robot grasps a box 0.34 m ahead of its axle, so each pick stops
-# 0.34 m short of the box on the line it approaches along, and each drop stops 0.34 m
-# short of the world's drop-* place (beside the partner box, on the centre's side).
+# Boxes: red-1 (2, 2.4), red-2 (8, 5.6), blue-1 (8, 2.4), blue-2 (2, 5.6); centre (5, 4);
+# start (5.2, 4) facing west, red-1 and blue-2 both in view. The camera sees 60 degrees and
+# 4 m; a held box is never reported, a box just let go is (it stands 0.26 m ahead of the
+# camera). The robot grasps a box GRASP m ahead of its axle, so each pick stops GRASP short
+# of the box on the line it approaches along, and each put-down stops GRASP short of where
+# the box is to stand. The route was laid out with ``services.demo.route.visibility``:
+# - every "none seen" stretch faces away from all boxes within 4 m (turns on the spot go
+#   the side that sweeps past no box; legs shorter than 1 m with the target behind are
+#   reversed by the navigator, so the carry's first leg is longer than that);
+# - the two double views "while moving through the centre" (the paper's Fig. 1d) are the
+#   sightings of the next target: driving east on the line equidistant from the two boxes
+#   ahead, both come within 4 m at the same tick, then the robot turns to its target and
+#   the other leaves view (one feature's edge alone: no boundary);
+# - red-1 is put down 0.30 m in front of red-2 on the line from the centre, so the moment
+#   it is let go it hides red-2 (the one visibility change of that drop); the robot
+#   reverses 0.6 m and turns away within 4 s, out of sight of both;
+# - blue-1 is put down 0.60 m from blue-2, so blue-2 stays in view over it: the
+#   demonstration ends on the blue pair in view (a second box appearing alone at the very
+#   end: no boundary), where a hidden blue-2 would make a seventh visibility change.
 CAMERA_RANGE = 4.0
 #: Axle centre to the centre of a held box (sim.robot.GRASP_OFFSET).
 GRASP = 0.34
+#: Centre-to-centre distance of a put-down box from its partner (see above).
+RED_GAP = 0.30
+BLUE_GAP = 0.60
 PICK_AND_PLACE = Scenario(
     name="pick-and-place",
     world="pick-and-place",
@@ -246,58 +275,73 @@ PICK_AND_PLACE = Scenario(
         Grip("close", name="grab-red-1"),
         Grip("lift"),
         Goto(
-            (Toward("drop-red", "center", 1.5), Toward("drop-red", "center", GRASP)),
+            (
+                (3.4, 2.0),  # turn left on the spot (away from blue-2), then north-east
+                (3.9, 3.93),  # turn east on the spot: the equidistant line of red-2, blue-1
+                (5.0, 3.93),  # through the centre: red-2 and blue-1 come into view together
+                Toward("red-2", "center", RED_GAP + GRASP),
+            ),
             name="carry-red-1",
         ),
-        Grip("lower"),
+        Grip("lower", name="put-down-red-1"),
         Grip("open", name="drop-red-1"),
-        Goto((Toward("drop-red", "center", 0.9),), name="back-off-red"),
-        Goto(("center",), name="to-centre"),
-        Goto((Toward("blue-1", "center", GRASP),), name="to-blue-1"),
+        Goto((Toward("red-2", "center", RED_GAP + GRASP + 0.6),), name="back-off-red"),
+        Goto(((3.5, 3.68),), name="away-red"),  # turn away left, west, past the centre
+        Goto(
+            (
+                (4.7, 3.73),  # east on the line equidistant from red-1 (put down) and blue-1
+                Toward("blue-1", "center", GRASP),
+            ),
+            name="to-blue-1",
+        ),
         Grip("close", name="grab-blue-1"),
         Grip("lift"),
         Goto(
             (
                 Toward("blue-1", "center", 0.9),
-                Toward("drop-blue", "center", 1.5),
-                Toward("drop-blue", "center", GRASP),
+                Toward("blue-2", "center", BLUE_GAP + 1.5),
+                Toward("blue-2", "center", BLUE_GAP + GRASP),
             ),
             name="carry-blue-1",
         ),
-        Grip("lower"),
+        Grip("lower", name="put-down-blue-1"),
         Grip("open", name="drop-blue-1"),
-        Goto((Toward("drop-blue", "center", 0.9),), name="back-off-blue"),
     ),
     parts=(
         Part("approach-and-take", None, "red-1 in view from the start: drive to it and grasp"),
         Part(
             "carry",
             Done("grab-red-1"),
-            "red-1 held (the camera no longer reports it); heading for red-2",
+            "red-1 held (the camera no longer reports it); no box in view",
         ),
         Part(
             "approach-and-drop",
             Near("red-2", CAMERA_RANGE),
-            "red-2 within sight: approach it and put red-1 down beside it (both reds in view)",
+            "red-2 within sight (blue-1 too, for a moment, in the centre): approach it and put "
+            "red-1 down in front of it",
         ),
-        Part("search", Done("back-off-red"), "back off and turn away to the middle"),
+        Part(
+            "search",
+            Done("put-down-red-1"),
+            "red-1 let go (it hides red-2); back off, turn away and cross back west",
+        ),
         Part(
             "approach-and-take",
-            Done("to-centre"),
-            "turn towards blue-1 from the middle: approach and grasp it",
+            Near("blue-1", CAMERA_RANGE, after="away-red"),
+            "blue-1 within sight (red-1 too, for a moment, in the centre): approach and grasp it",
         ),
-        Part("carry", Done("grab-blue-1"), "blue-1 held; heading for blue-2"),
+        Part("carry", Done("grab-blue-1"), "blue-1 held; no box in view"),
         Part(
             "approach-and-drop",
             Near("blue-2", CAMERA_RANGE),
-            "blue-2 within sight: approach it and put blue-1 down beside it (both blues in view)",
+            "blue-2 within sight: approach it and put blue-1 down beside it",
         ),
     ),
     description="Put like-coloured boxes together: take red-1 to red-2, then blue-1 to blue-2 "
     "(the paper's Figure 1d), with the distance to each box as the salient features.",
     expected="six boundaries between seven segments (approach and take red, none seen, approach "
-    "red and drop, none, approach and take blue, none, approach blue and drop); moments with two "
-    "boxes in view yield no boundary",
+    "red and drop, none, approach and take blue, none, approach blue and drop); the three "
+    "moments with two boxes in view (the start, twice in the centre) yield no boundary",
 )
 
 # --- multi-room (defaults of sim.worlds.multi_room) ----------------------------------------

@@ -32,7 +32,6 @@ from protocol.messages import (
     DemoEvent,
     DemoStarted,
     DemoSummary,
-    GripperCommand,
     PauseCommand,
     Point,
     RobotState,
@@ -41,7 +40,8 @@ from protocol.messages import (
     decode,
 )
 from protocol.session import JSON, request
-from services.demo.scenarios import Done, Enters, Goto, Near, Scenario, Toward, Where
+from services.demo.route import resolve, script_commands
+from services.demo.scenarios import Done, Enters, Near, Scenario
 
 log = logging.getLogger("apprentice.demo")
 
@@ -95,24 +95,6 @@ class TeacherResult:
     log_path: str | None
     world_map: WorldMap
     warnings: list[str] = field(default_factory=list)
-
-
-def resolve(where: Where, places: Mapping[str, Point]) -> Point:
-    """A map point for a place name or an ``(x, y)`` pair; unknown names list the valid ones."""
-    if isinstance(where, Toward):
-        a, b = resolve(where.origin, places), resolve(where.target, places)
-        norm = math.hypot(b.x - a.x, b.y - a.y)
-        if norm == 0:
-            raise ApprenticeError(f"places {where.origin!r} and {where.target!r} coincide")
-        f = where.distance / norm
-        return Point(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y))
-    if isinstance(where, str):
-        if where not in places:
-            raise ApprenticeError(
-                f"unknown place {where!r}: expected one of {', '.join(sorted(places))}"
-            )
-        return places[where]
-    return Point(x=float(where[0]), y=float(where[1]))
 
 
 class _Bus:
@@ -283,6 +265,8 @@ class _Truth:
             elif isinstance(trigger, Near):
                 p = self.places[trigger.place]
                 fired = math.hypot(state.pose.x - p.x, state.pose.y - p.y) <= trigger.radius
+                if trigger.after is not None:
+                    fired = fired and state.tasks_done - self.base >= self.ends[trigger.after]
                 what = f"within {trigger.radius:g} m of {trigger.place}"
             else:  # pragma: no cover - Scenario.check refuses this
                 raise ApprenticeError(f"part {parts[self.next].label!r} has no trigger")
@@ -484,17 +468,7 @@ def _send_script(
     stands still, and the whole script starts at one sim instant whatever the bus delay.
     Consecutive :class:`Goto` steps go out as one ``WaypointsCommand``.
     """
-    batches: list[WaypointsCommand | GripperCommand] = []
-    for step in scenario.script:
-        if isinstance(step, Goto):
-            points = [resolve(where, places) for where in step.points]
-            last = batches[-1] if batches else None
-            if isinstance(last, WaypointsCommand):
-                last.points.extend(points)
-            else:
-                batches.append(WaypointsCommand(action="append", points=points))
-        else:
-            batches.append(GripperCommand(action=step.action, queued=True))
+    batches = script_commands(scenario, places)
     _accept(session, robot, "pause", PauseCommand(paused=True))
     try:
         for command in batches:

@@ -1,0 +1,104 @@
+"""A scenario's script as robot commands, and what the camera sees along it, in-process.
+
+:func:`script_commands` turns a script into the commands the teacher queues (the same
+list goes over Zenoh and into :class:`sim.simulation.Simulation`). :func:`visibility`
+drives the script in a ``Simulation`` (no bus) and records, at the 10 Hz sensor ticks,
+which boxes the camera reports: what a route designer checks a pick-and-place script
+against (which boxes are in view when, and the moments with two in view).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from itertools import pairwise
+
+from protocol.errors import ApprenticeError
+from protocol.messages import GripperCommand, PauseCommand, Point, WaypointsCommand
+from services.demo.scenarios import Goto, Scenario, Toward, Where
+
+#: Sensor ticks of the robot service, s (state, detections and scan at each).
+TICK = 0.1
+
+Command = WaypointsCommand | GripperCommand
+
+
+def resolve(where: Where, places: Mapping[str, Point]) -> Point:
+    """A map point for a place name or an ``(x, y)`` pair; unknown names list the valid ones."""
+    if isinstance(where, Toward):
+        a, b = resolve(where.origin, places), resolve(where.target, places)
+        norm = math.hypot(b.x - a.x, b.y - a.y)
+        if norm == 0:
+            raise ApprenticeError(f"places {where.origin!r} and {where.target!r} coincide")
+        f = where.distance / norm
+        return Point(x=a.x + f * (b.x - a.x), y=a.y + f * (b.y - a.y))
+    if isinstance(where, str):
+        if where not in places:
+            raise ApprenticeError(
+                f"unknown place {where!r}: expected one of {', '.join(sorted(places))}"
+            )
+        return places[where]
+    return Point(x=float(where[0]), y=float(where[1]))
+
+
+def script_commands(scenario: Scenario, places: Mapping[str, Point]) -> list[Command]:
+    """The commands that queue ``scenario``'s whole script (consecutive Gotos merged)."""
+    batches: list[Command] = []
+    for step in scenario.script:
+        if isinstance(step, Goto):
+            points = [resolve(where, places) for where in step.points]
+            last = batches[-1] if batches else None
+            if isinstance(last, WaypointsCommand):
+                last.points.extend(points)
+            else:
+                batches.append(WaypointsCommand(action="append", points=points))
+        else:
+            batches.append(GripperCommand(action=step.action, queued=True))
+    return batches
+
+
+@dataclass(frozen=True)
+class View:
+    """From sim time ``t`` on, the camera reports exactly the boxes ``objects``."""
+
+    t: float
+    objects: tuple[str, ...]
+
+
+def visibility(scenario: Scenario, seed: int = 0, timeout: float = 300.0) -> list[View]:
+    """Drive ``scenario`` in-process and return each change of the set of boxes in view.
+
+    The first entry is the view at the first tick; the last is a view ending the run
+    (``objects`` as at the end, ``t`` the last tick), so spans are consecutive entries.
+    """
+    from sim.simulation import Simulation
+    from sim.worlds import load
+
+    world = load(scenario.world, **dict(scenario.world_params))
+    sim = Simulation(world, seed=seed)
+    sim.command(PauseCommand(paused=True))
+    for command in script_commands(scenario, world.places):
+        sim.command(command)
+    sim.command(PauseCommand(paused=False))
+    periods = round(TICK / 0.025)
+    views: list[View] = []
+    end = timeout
+    while True:
+        sim.step(periods)
+        seen = tuple(sorted(d.object_id for d in sim.detections()))
+        if not views or views[-1].objects != seen:
+            views.append(View(sim.t, seen))
+        if not sim.busy:
+            break
+        if sim.t > end:
+            raise ApprenticeError(
+                f"scenario {scenario.name!r} still busy after {timeout:g} s of sim time"
+            )
+    views.append(View(sim.t, views[-1].objects))
+    return views
+
+
+def double_views(views: list[View]) -> list[tuple[float, float, tuple[str, ...]]]:
+    """The spans ``(start, end, objects)`` during which two or more boxes are in view."""
+    return [(a.t, b.t, a.objects) for a, b in pairwise(views) if len(a.objects) > 1]
