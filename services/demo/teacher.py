@@ -66,6 +66,8 @@ class TeacherConfig:
     discovery_timeout: float = 30.0
     run_timeout: float = 900.0
     summary_timeout: float = 30.0
+    #: After the summary, how long to wait for boundaries it lists that are still in flight.
+    boundary_grace: float = 2.0
     services: tuple[str, ...] = ("robot", "features", "segmenter")
 
 
@@ -158,6 +160,18 @@ class _Bus:
         with self.lock:
             found = [b for (d, _), b in self.boundaries.items() if d == demo]
         return sorted(found, key=lambda b: b.index)
+
+    def wait_boundaries(self, demo: str, indices: set[int], timeout: float) -> list[Boundary]:
+        """Boundaries of ``demo`` once all of ``indices`` arrived, or what came by ``timeout``."""
+        deadline = time.monotonic() + timeout
+        with self.changed:
+            while True:
+                have = {i for (d, i) in self.boundaries if d == demo}
+                left = deadline - time.monotonic()
+                if indices <= have or left <= 0:
+                    break
+                self.changed.wait(min(left, 0.2))
+        return self.boundaries_of(demo)
 
     def wait_event(self, kind: type, demo: str, timeout: float) -> DemoEvent | None:
         """The first lifecycle event of type ``kind`` for ``demo``, or None after ``timeout``."""
@@ -403,6 +417,11 @@ def run_teacher(
             )
             summary = None
         boundaries = bus.boundaries_of(demo)
+        if summary is not None:
+            # Zenoh orders per key only: the summary (demo key) can overtake the last
+            # boundaries (boundaries key). Wait, bounded, for every index it lists.
+            wanted = {b.index for b in summary.boundaries}
+            boundaries = bus.wait_boundaries(demo, wanted, config.boundary_grace)
         if summary is not None and [b.index for b in summary.boundaries] != [
             b.index for b in boundaries
         ]:
