@@ -15,7 +15,7 @@ from pathlib import Path
 from protocol.errors import ApprenticeError
 from protocol.session import stop_event
 from services.demo import figures, orchestrate, report, scenarios
-from services.demo.evaluate import Outcome, evaluate
+from services.demo.evaluate import Outcome, evaluate, live_params
 from services.demo.score import DEFAULT_MARGIN
 from services.demo.teacher import Progress, TeacherConfig, run_teacher
 from services.demo.worlds import places as world_places
@@ -38,6 +38,8 @@ class DemoConfig:
     mirror: bool = True
     service_log_level: str = "WARNING"
     command: str = "apprentice demo"
+    #: Named segmenter option the live service runs (None: the paper's parameters).
+    option: str | None = None
 
 
 def parse(argv: Sequence[str]) -> DemoConfig:
@@ -74,6 +76,13 @@ def parse(argv: Sequence[str]) -> DemoConfig:
     )
     parser.add_argument("--robot", default="r1", help="robot id")
     parser.add_argument(
+        "--step-floor",
+        action="store_true",
+        help="run the live segmenter with the named option 'step-floor' (apprentice "
+        "segmenter --step-floor); the paper's parameters, the default, are then evaluated "
+        "offline beside it",
+    )
+    parser.add_argument(
         "--no-mirror", action="store_true", help="do not start the Rerun mirror (no .rrd)"
     )
     parser.add_argument(
@@ -102,6 +111,7 @@ def parse(argv: Sequence[str]) -> DemoConfig:
         robot=args.robot,
         mirror=not args.no_mirror,
         service_log_level=args.service_log_level,
+        option="step-floor" if args.step_floor else None,
         command="apprentice demo " + shlex.join(list(argv)),
     )
 
@@ -133,6 +143,16 @@ class _ProgressLine:
             print(file=sys.stderr)
 
 
+def segmenter_flags(option: str | None) -> tuple[str, ...]:
+    """The segmenter service flags that run the named option ``option`` (None: the paper)."""
+    if option is None:
+        return ()
+    params = live_params(option)  # refuses an unknown name, listing the valid ones
+    if option == "step-floor":
+        return ("--step-floor", repr(params.min_step))
+    raise ApprenticeError(f"option {option!r} has no segmenter service flag")
+
+
 def run_scenario(config: DemoConfig, name: str, stop: threading.Event) -> Outcome:
     """Run one scenario end to end and write its folder; return what was measured."""
     scenario = scenarios.get(name)
@@ -146,6 +166,7 @@ def run_scenario(config: DemoConfig, name: str, stop: threading.Event) -> Outcom
         realtime=config.realtime,
         mirror=config.mirror,
         log_level=config.service_log_level,
+        segmenter_args=segmenter_flags(config.option),
     )
     services = launch.services
     progress = _ProgressLine()
@@ -176,8 +197,11 @@ def run_scenario(config: DemoConfig, name: str, stop: threading.Event) -> Outcom
         seed=config.seed,
         wall_seconds=time.monotonic() - started,
         command=config.command,
+        option=config.option,
     )
-    title = f"{name}: {scenario.world}"
+    title = f"{name}: {scenario.world}" + (
+        f" (live: {outcome.live_method})" if config.option is not None else ""
+    )
     figures.path_figure(
         out_dir / "path.png",
         result.world_map,
@@ -198,11 +222,13 @@ def run_scenario(config: DemoConfig, name: str, stop: threading.Event) -> Outcom
     )
     report.write_json(outcome, out_dir)
     (out_dir / "report.md").write_text(report.scenario_markdown(outcome))
-    paper = outcome.methods[0].score
+    paper = outcome.methods[0].score  # the live method
     log.info(
-        "%s: %d boundaries, %d ground truth, F1 %.2f (P %.2f R %.2f), online==offline %s, %.1f s",
+        "%s: %d boundaries (%s), %d ground truth, F1 %.2f (P %.2f R %.2f), online==offline %s, "
+        "%.1f s",
         name,
         paper.found,
+        outcome.live_method,
         paper.truth,
         paper.f1,
         paper.precision,

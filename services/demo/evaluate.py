@@ -1,9 +1,11 @@
 """What a finished run is worth: offline re-segmentation, named options, baselines, scores.
 
 After the teacher is done, the written feature log is segmented again offline with the
-paper's parameters (it must give exactly the live boundaries), with each named
-improvement option, and with the ruptures baselines; every result is scored against
-the teacher's ground truth within the margin.
+parameters the live segmenter ran (the paper's, or a named option with ``apprentice
+demo --step-floor``; it must give exactly the live boundaries), with the paper's
+parameters and each named improvement option that did not run live, and with the
+ruptures baselines; every result is scored against the teacher's ground truth within
+the margin. The live method comes first in :attr:`Outcome.methods`.
 """
 
 from __future__ import annotations
@@ -14,8 +16,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from protocol.errors import ApprenticeError
 from protocol.featurelog import read_log
-from protocol.messages import FeatureFrame, FeatureLogHeader
+from protocol.messages import FeatureFrame, FeatureLogHeader, SegmenterParams
 from services.demo import baselines
 from services.demo.figures import CandidateMark
 from services.demo.scenarios import Scenario
@@ -53,6 +56,8 @@ class Outcome:
     wall_seconds: float
     command: str
     warnings: list[str] = field(default_factory=list)
+    #: The method whose boundaries were published live (``methods[0]``).
+    live_method: str = PAPER
 
     @property
     def truth_times(self) -> list[float]:
@@ -78,11 +83,29 @@ def named_options() -> Mapping[str, Any]:
     return dict(getattr(options, "NAMED", {}))
 
 
+def method_name(option: str | None) -> str:
+    """The report name of the paper's parameters (None) or of a named option."""
+    return PAPER if option is None else f"option {option}"
+
+
+def live_params(option: str | None) -> SegmenterParams:
+    """The segmenter parameters of the paper (None) or of the named option ``option``."""
+    if option is None:
+        return SegmenterParams()
+    options = named_options()
+    if option not in options:
+        raise ApprenticeError(
+            f"unknown segmenter option {option!r}: expected one of {', '.join(options) or 'none'}"
+        )
+    params: SegmenterParams = options[option].params
+    return params
+
+
 def segment_offline(
-    header: FeatureLogHeader, frames: Sequence[FeatureFrame], **kwargs: Any
+    header: FeatureLogHeader, frames: Sequence[FeatureFrame], params: SegmenterParams
 ) -> tuple[list[float], list[CandidateMark]]:
-    """Batch-segment a log with the core; boundary times and candidate marks."""
-    result = Segmenter(list(header.features), **kwargs).run(list(frames))
+    """Batch-segment a log with the core and ``params``; boundary times and candidate marks."""
+    result = Segmenter.from_params(list(header.features), params).run(list(frames))
     times = [float(b.t) for b in result.boundaries]
     marks = [(str(c.feature), float(c.t), str(c.kind)) for c in result.candidates]
     return times, marks
@@ -97,22 +120,47 @@ def evaluate(
     seed: int,
     wall_seconds: float,
     command: str,
+    option: str | None = None,
 ) -> Outcome:
-    """Re-segment the written log, run options and baselines, score everything."""
+    """Re-segment the written log, run options and baselines, score everything.
+
+    ``option`` names the segmenter option the live service ran (None: the paper's
+    parameters); the online == offline check re-segments with exactly those parameters.
+    """
     log = read_log(log_path)
     frames = list(log.frames)
     truth = [event.t for event in run.truth]
     live = [b.t for b in run.boundaries]
-    offline, marks = segment_offline(log.header, frames)
+    params = live_params(option)
+    warnings = list(run.warnings)
+    if run.summary is not None and run.summary.params != params:
+        warnings.append(
+            f"the live segmenter reports parameters {run.summary.params} but the demo asked "
+            f"for {params}"
+        )
+    offline, marks = segment_offline(log.header, frames, params)
     same = len(offline) == len(live) and all(
         abs(a - b) < 1e-9 for a, b in zip(offline, live, strict=True)
     )
-    methods = [MethodScore(PAPER, live, score(truth, live, margin), "live, on the bus")]
-    for name, option in named_options().items():
-        found = option.run(list(log.header.features), frames)
+    live_name = method_name(option)
+    methods = [MethodScore(live_name, live, score(truth, live, margin), "live, on the bus")]
+    if option is not None:
+        paper, _ = segment_offline(log.header, frames, SegmenterParams())
+        methods.append(
+            MethodScore(PAPER, paper, score(truth, paper, margin), "offline, on the log")
+        )
+    for name, named in named_options().items():
+        if name == option:
+            continue
+        found = named.run(list(log.header.features), frames)
         times = [float(b.t) for b in found.boundaries]
         methods.append(
-            MethodScore(f"option {name}", times, score(truth, times, margin), option.description)
+            MethodScore(
+                method_name(name),
+                times,
+                score(truth, times, margin),
+                f"offline: {named.description}",
+            )
         )
     for result in baselines.run_all(list(log.header.features), frames, log.header.rate):
         methods.append(
@@ -123,7 +171,6 @@ def evaluate(
                 f"pen {result.penalty:.1f}",
             )
         )
-    warnings = list(run.warnings)
     if not same:
         warnings.append(f"offline boundaries {offline} differ from the live ones {live}")
     return Outcome(
@@ -140,4 +187,5 @@ def evaluate(
         wall_seconds=wall_seconds,
         command=command,
         warnings=warnings,
+        live_method=live_name,
     )

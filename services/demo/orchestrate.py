@@ -52,6 +52,8 @@ class Launch:
     realtime: bool = False
     mirror: bool = True
     log_level: str = "WARNING"
+    #: Extra flags for the segmenter service (a named option, e.g. ``--step-floor 0.1``).
+    segmenter_args: tuple[str, ...] = ()
 
     def service_args(self, endpoint: str) -> dict[str, list[str]]:
         """Each service's command-line arguments (after ``apprentice <service>``)."""
@@ -62,7 +64,7 @@ class Launch:
         args = {
             "robot": robot + zenoh_args,
             "features": ["--robot", self.robot, "--log-dir", str(self.out_dir), *zenoh_args],
-            "segmenter": ["--robot", self.robot, *zenoh_args],
+            "segmenter": ["--robot", self.robot, *self.segmenter_args, *zenoh_args],
         }
         if self.mirror:
             args["mirror"] = ["--robot", self.robot, "--save", str(self.rrd), *zenoh_args]

@@ -52,8 +52,8 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]
 def scenario_markdown(outcome: Outcome) -> str:
     """The text of one scenario's ``report.md``."""
     sc, run, m = outcome.scenario, outcome.run, outcome.margin
-    paper = outcome.method(PAPER).score
-    matched = {f: t for t, f in paper.matched}
+    live = outcome.method(outcome.live_method).score
+    matched = {f: t for t, f in live.matched}
     lines = [
         f"# Scenario `{sc.name}`",
         "",
@@ -72,7 +72,7 @@ def scenario_markdown(outcome: Outcome) -> str:
             [(i, f"{e.t:.2f}", e.before, e.after, e.trigger) for i, e in enumerate(run.truth, 1)],
         ),
         "",
-        f"## Boundaries found live ({PAPER})",
+        f"## Boundaries found live ({outcome.live_method})",
         "",
         *_table(
             ["#", "t (s)", "features", "quorum", "score", "matches truth at"],
@@ -106,13 +106,14 @@ def scenario_markdown(outcome: Outcome) -> str:
             ],
         ),
         "",
-        f"Missed ground truth (paper parameters): {_times(paper.missed)}; "
-        f"false positives: {_times(paper.false_positives)}.",
+        f"Missed ground truth ({outcome.live_method}, live): {_times(live.missed)}; "
+        f"false positives: {_times(live.false_positives)}.",
         "",
         "## Checks",
         "",
         f"- online == offline: **{'yes' if outcome.online_equals_offline else 'NO'}** — the "
-        "written feature log segmented again by the core with the same parameters gives "
+        f"written feature log segmented again by the core with the live parameters "
+        f"({outcome.live_method}) gives "
         + (
             "the same boundary times."
             if outcome.online_equals_offline
@@ -136,7 +137,14 @@ def scenario_markdown(outcome: Outcome) -> str:
 def summary_markdown(outcomes: Sequence[Outcome], wall_seconds: float, command: str) -> str:
     """The text of ``summary.md``: one row per scenario, mean F1 per method."""
     methods = [m.method for m in outcomes[0].methods] if outcomes else []
-    header = ["scenario", "truth", "found", *[f"F1 {name}" for name in methods], "online==offline"]
+    live = outcomes[0].live_method if outcomes else PAPER
+    header = [
+        "scenario",
+        "truth",
+        "found live",
+        *[f"F1 {name}" + (" (live)" if name == live else "") for name in methods],
+        "online==offline",
+    ]
     rows = []
     for o in outcomes:
         rows.append(
@@ -156,7 +164,8 @@ def summary_markdown(outcomes: Sequence[Outcome], wall_seconds: float, command: 
         "",
         f"`{command}` — {len(outcomes)} scenario(s) in {wall_seconds:.1f} s wall time. "
         f"Precision/recall/F1 of boundaries against the scripted teacher's ground truth, "
-        f"one-to-one within ±{margin:g} s.",
+        f"one-to-one within ±{margin:g} s. The live segmenter ran {live}; the other "
+        "methods segmented the written feature logs offline.",
         "",
         *_table(header, rows),
         "",

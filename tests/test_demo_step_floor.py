@@ -1,0 +1,62 @@
+"""``apprentice demo --step-floor``: the live segmenter runs the named option, end to end."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import pytest
+
+from protocol.errors import ApprenticeError
+from protocol.featurelog import read_log
+from services.demo.cli import DemoConfig, parse, run, segmenter_flags
+from services.demo.evaluate import PAPER
+
+
+def test_flag_selects_the_option_and_the_segmenter_flags() -> None:
+    assert parse(["zigzag"]).option is None and segmenter_flags(None) == ()
+    assert parse(["zigzag", "--step-floor"]).option == "step-floor"
+    assert segmenter_flags("step-floor") == ("--step-floor", "0.1")
+    with pytest.raises(ApprenticeError, match="expected one of step-floor"):
+        segmenter_flags("nope")
+
+
+def _visibility_changes(log_file: Path) -> list[tuple[float, tuple[str, ...]]]:
+    changes: list[tuple[float, tuple[str, ...]]] = []
+    for frame in read_log(log_file).frames:
+        seen = tuple(sorted(n for n, v in frame.values.items() if v is not None))
+        if not changes or changes[-1][1] != seen:
+            changes.append((frame.t, seen))
+    return changes
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+def test_pick_and_place_live_step_floor_boundaries_are_the_visibility_changes(
+    tmp_path: Path,
+) -> None:
+    config = DemoConfig(
+        scenarios=("pick-and-place",),
+        out=tmp_path,
+        in_process=True,
+        mirror=False,
+        option="step-floor",
+    )
+    (outcome,) = run(config, threading.Event())
+    assert outcome.online_equals_offline and not outcome.warnings, outcome.warnings
+    assert outcome.run.summary is not None and outcome.run.summary.params.min_step == 0.1
+    assert outcome.live_method == "option step-floor" == outcome.methods[0].method
+    assert outcome.method(PAPER).note.startswith("offline")  # the paper's, beside it
+    # Every boundary is at a visibility change, and none is where a double view ends or
+    # where the final pair comes into view (blue-1 let go beside blue-2).
+    changes = _visibility_changes(next((tmp_path / "pick-and-place").glob("*.features.jsonl")))
+    times = [t for t, _ in changes]
+    boundaries = outcome.live_times
+    assert len(boundaries) == 6 and outcome.method(outcome.live_method).score.f1 == 1.0
+    assert set(boundaries) <= set(times[1:])
+    double_ends = [times[i + 1] for i, (_, s) in enumerate(changes[:-1]) if len(s) == 2]
+    final_pair = changes[-1][0]
+    assert len(changes[-1][1]) == 2 and final_pair not in boundaries
+    assert len(double_ends) == 3 and not set(double_ends) & set(boundaries)
+    report = (tmp_path / "pick-and-place" / "report.md").read_text()
+    assert "Boundaries found live (option step-floor)" in report
