@@ -171,9 +171,11 @@ def open_recording(config: OutputConfig, *, name: str) -> Recording:
                 f"cannot serve the web viewer on port {config.web_port} ({exc}): "
                 "pick another port with --web-port"
             ) from None
+        # A wildcard bind is not an address a browser can open: announce loopback instead.
         host = "127.0.0.1" if config.bind in ("0.0.0.0", "::") else config.bind
-        web_url = f"http://{host}:{config.web_port}/?url={quote(server.uri, safe=':/')}"
-        where.append(f"serving the web viewer at {web_url} (gRPC at {server.uri})")
+        grpc_url = f"rerun+http://{host}:{config.grpc_port}/proxy"
+        web_url = f"http://{host}:{config.web_port}/?url={quote(grpc_url, safe=':/')}"
+        where.append(f"serving the web viewer at {web_url} (gRPC at {grpc_url})")
     if config.spawn:
         if config.serve:
             _spawn_viewer([f"rerun+http://127.0.0.1:{config.grpc_port}/proxy"])
