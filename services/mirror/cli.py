@@ -11,7 +11,7 @@ from protocol import keys
 from protocol.errors import KeyError_
 from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
 from services.logs import add_log_level_argument, setup_logging
-from services.mirror.outputs import OutputConfig
+from services.mirror.outputs import DEFAULT_KEEP, DEFAULT_MAX_MB, OutputConfig
 from services.mirror.service import MirrorConfig, run
 
 DESCRIPTION = """\
@@ -23,8 +23,12 @@ demonstration and boundary events. Choose at least one output: --save, --serve,
 --connect-viewer or --spawn (they combine)."""
 
 EPILOG = """\
+A saved recording is split into files of --record-max-mb: run.rrd, then run.0001.rrd,
+run.0002.rrd, ... Each opens on its own (it begins with the map and the layout); only
+the newest --record-keep files are kept, and 'rerun run*.rrd' joins them into one timeline.
+
 examples:
-  apprentice mirror --save run.rrd            # then: rerun run.rrd
+  apprentice mirror --save run.rrd            # then: rerun run.rrd (or run*.rrd)
   apprentice mirror --serve                   # prints the web viewer URL to open
   apprentice mirror --robot '*' --connect-viewer rerun+http://127.0.0.1:9876/proxy
 """
@@ -57,6 +61,26 @@ def _seconds(text: str) -> float:
     return value
 
 
+def _megabytes(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a size in MB, got {text!r}") from None
+    if not value >= 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"expected a size in MB >= 0 (0: no cap), got {text}")
+    return value
+
+
+def _files(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of files, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected 1 or more files, got {value}")
+    return value
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``apprentice mirror``."""
     p = argparse.ArgumentParser(
@@ -78,6 +102,21 @@ def parser() -> argparse.ArgumentParser:
         type=Path,
         metavar="FILE.rrd",
         help="write the recording to FILE.rrd (complete once the mirror stops)",
+    )
+    out.add_argument(
+        "--record-max-mb",
+        type=_megabytes,
+        default=DEFAULT_MAX_MB,
+        metavar="MB",
+        help="with --save: continue in FILE.0001.rrd, FILE.0002.rrd, ... each time the "
+        f"file reaches MB megabytes; 0: one file, no cap (default: {DEFAULT_MAX_MB:g})",
+    )
+    out.add_argument(
+        "--record-keep",
+        type=_files,
+        default=DEFAULT_KEEP,
+        metavar="N",
+        help=f"with --save: keep the newest N files, delete older ones (default: {DEFAULT_KEEP})",
     )
     out.add_argument(
         "--serve",
@@ -137,6 +176,8 @@ def config_from_args(args: argparse.Namespace) -> MirrorConfig:
         grpc_port=args.grpc_port,
         viewer_url=args.connect_viewer,
         spawn=args.spawn,
+        max_mb=args.record_max_mb,
+        keep=args.record_keep,
     )
     outputs.check()
     return MirrorConfig(robot=args.robot, outputs=outputs, map_retry=args.map_retry)

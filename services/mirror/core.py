@@ -99,6 +99,11 @@ class Mirror:
             make_default=True,
         )
 
+    def restate(self) -> None:
+        """A new recording file began: each robot's boxes, pose and plan drawn again."""
+        for scene in self.scenes.values():
+            scene.restate()
+
     def finish(self) -> None:
         """Place every boundary still waiting for a pose; call before closing the recording."""
         for scene in self.scenes.values():

@@ -29,6 +29,7 @@ from protocol.messages import (
     FeatureSpecs,
     GripperState,
     MapObject,
+    Point,
     Pose2D,
     RobotState,
     Scan,
@@ -91,7 +92,7 @@ class RobotScene:
         self.counts: Counter[str] = Counter()
         self._last_t: float | None = None
         self._path_end: tuple[float, float] | None = None
-        self._plan: tuple[object, ...] | None = None
+        self._plan: tuple[tuple[Point, ...], tuple[Point, ...]] | None = None
         self._gripper: GripperState | None = None
         self._gripper_t: float | None = None  # time of the last state (the step's corner)
         self._gripper_since: float | None = None  # time the gripper took its last state
@@ -439,6 +440,24 @@ class RobotScene:
             f"demo {summary.demo} segmented: {len(summary.boundaries)} boundaries, "
             f"{len(summary.segments)} segments: {segments}",
         )
+
+    def restate(self) -> None:
+        """A new recording file began: draw again, at the latest time, what changes rarely
+        but must show at once (the boxes, the robot, its plan and waypoints); the static
+        rows are sent again by the stream itself."""
+        if self._last_t is None and not self._boxes:
+            return
+        self._at(self._last_t or 0.0)
+        if self._boxes:
+            holding = self._gripper.holding if self._gripper is not None else None
+            shown = [b for name, b in self._boxes.items() if name != holding]
+            self.rec.log(self.paths.objects, drawing.boxes(shown))
+        if self._drawn_pose is not None:
+            self.rec.log(self.paths.robot_pose, drawing.robot(self._drawn_pose))
+        if self._plan is not None:
+            path, waypoints = self._plan
+            self.rec.log(self.paths.plan, drawing.plan(path))
+            self.rec.log(self.paths.waypoints, drawing.waypoints(waypoints))
 
     def finish(self) -> None:
         """Place every boundary and marker still waiting (the mirror is stopping)."""

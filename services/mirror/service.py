@@ -220,6 +220,8 @@ def run(
                 worker.process(inbox.take())
                 if on_progress is not None:
                     on_progress(worker.progress())
+            if recording.rotate_if_full():
+                mirror.restate()
             if inbox.overflowed != overflowed:
                 log.warning(
                     "the mirror fell behind: %d events dropped", inbox.overflowed - overflowed
