@@ -11,21 +11,16 @@ between a demonstration's frames. Every test is bounded in time.
 
 from __future__ import annotations
 
-import gc
 import io
-import json
 import logging
-import random
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import msgspec
-import psutil
 import pytest
 import zenoh
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from fuzz_payloads import FakePayload, N, hostile_payloads, report, rss
 from test_robot_safety import FakeQuery
 from test_segmenter_service_support import (
     Collector,
@@ -64,129 +59,11 @@ from services.watch import WatchConfig, _decode, _Printer
 from sim.simulation import Simulation
 from sim.worlds import load
 
-N = 10_000
-RSS_LIMIT = 50 << 20
-TAGS = [
-    "state", "scan", "detections", "waypoints", "stop", "pause", "gripper", "demo",
-    "features", "reply", "map", "feature-specs", "frame", "candidate", "boundary",
-    "demo-started", "demo-ended", "demo-summary", "feature-log", "bogus", "",
-]  # fmt: skip
-ABSURD: list[Any] = [
-    None, True, -1, 0, 1, 2**63, -(2**70), 1e308, -1e308, 1e-320, "", "*", "r1/../x",
-    "\u0000", "\udcff"[:0] + "é" * 70, [], {}, [[[]]], "NaN",
-]  # fmt: skip
-
-
-def corpus(rng: random.Random) -> Iterator[bytes]:
-    """The hand-made hostile payloads (about 2,500), varied by ``rng``."""
-    for depth in (33, 100, 1000, 5000, 100_000):
-        yield b"[" * depth + b"]" * depth
-        yield b'{"a":' * depth + b"1" + b"}" * depth
-        yield b'{"type":"frame","values":' + b"[" * depth + b"]" * depth + b"}"
-    yield b"[" + b"1," * 300_000 + b"1]"  # huge array, under the size limit
-    yield b" " * (1 << 20) + b"{}"  # over the size limit
-    scan_head = b'{"type":"scan","robot":"r1","t":0,"angle_min":0,"angle_increment":0.1,'
-    yield scan_head + b'"range_max":8,"ranges":[' + b"1.0," * 5000 + b"1.0]}"
-    for token in (b"NaN", b"Infinity", b"-Infinity", b"1e999", b"-1e999", b"1e-999"):
-        yield b'{"type":"frame","robot":"r1","t":' + token + b',"seq":1,"values":{}}'
-        pose = b'{"x":' + token + b',"y":0,"theta":0}'
-        yield b'{"type":"state","robot":"r1","t":1,"pose":' + pose + b',"v":0,"omega":0}'
-    for _ in range(2_000):
-        tag = rng.choice(TAGS)
-        fields = {
-            rng.choice(
-                ["robot", "t", "seq", "demo", "values", "points", "action", "x"]
-            ): rng.choice(ABSURD)
-            for _ in range(rng.randint(0, 6))
-        }
-        yield json.dumps({"type": tag, **fields}).encode()
-    for t in range(300, 0, -1):  # times going backwards, valid otherwise
-        yield encode(FeatureFrame(robot="r1", t=t / 10, seq=t, values={"f0": 0.5}, demo="demo-1"))
-    for _ in range(200):
-        yield bytes(rng.getrandbits(8) for _ in range(rng.randint(0, 300)))
-
-
-def json_values() -> st.SearchStrategy[Any]:
-    """Free JSON, nested a little, with NaN and huge numbers allowed."""
-    leaves = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=20)
-    return st.recursive(
-        leaves,
-        lambda inner: (
-            st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=8), inner, max_size=5)
-        ),
-        max_leaves=20,
-    )
-
-
-def tagged() -> st.SearchStrategy[bytes]:
-    """Objects with a real tag and fields of the real names holding anything."""
-    names = [
-        "robot", "t", "seq", "demo", "values", "rate", "features", "action", "points",
-        "pose", "ranges", "objects", "index", "score", "frames", "log", "paused", "queued",
-    ]  # fmt: skip
-    return st.builds(
-        lambda tag, fields: json.dumps({"type": tag, **fields}).encode(),
-        st.sampled_from(TAGS),
-        st.dictionaries(st.sampled_from(names), json_values(), max_size=8),
-    )
-
-
-def generated(count: int) -> list[bytes]:
-    """``count`` payloads hypothesis generates (schema-shaped and free JSON)."""
-    out: list[bytes] = []
-
-    @settings(
-        max_examples=count,
-        database=None,
-        derandomize=True,
-        deadline=None,
-        suppress_health_check=list(HealthCheck),
-    )
-    @given(st.one_of(tagged(), json_values().map(lambda v: json.dumps(v).encode())))
-    def collect(payload: bytes) -> None:
-        out.append(payload)
-
-    collect()
-    return out
-
-
-#: Payloads hypothesis generates (generation is slow on a loaded machine); mutations of
-#: them and of the corpus (cut, spliced, bytes flipped) make up the rest of :data:`N`.
-GENERATED = 1_500
-
-
-def mutations(seeds: list[bytes], rng: random.Random, count: int) -> Iterator[bytes]:
-    """``count`` payloads cut, spliced and bit-flipped from ``seeds``."""
-    small = [s for s in seeds if len(s) < 4096]
-    for _ in range(count):
-        a, b = rng.choice(small), rng.choice(small)
-        cut = rng.randint(0, len(a))
-        out = bytearray(a[:cut] + b[rng.randint(0, len(b)) :])
-        for _ in range(rng.randint(0, 3)):
-            if out:
-                out[rng.randrange(len(out))] = rng.getrandbits(8)
-        yield bytes(out)
-
 
 @pytest.fixture(scope="module")
 def hostile() -> list[bytes]:
     """At least :data:`N` hostile payloads: the corpus, generated ones, mutations."""
-    rng = random.Random(12)
-    payloads = list(corpus(rng)) + generated(GENERATED)
-    payloads += list(mutations(payloads, rng, N - len(payloads) + 200))
-    assert len(payloads) >= N
-    return payloads
-
-
-def rss() -> int:
-    gc.collect()
-    return int(psutil.Process().memory_info().rss)
-
-
-def report(name: str, grew: int, capsys: pytest.CaptureFixture[str]) -> None:
-    with capsys.disabled():
-        print(f"\n[fuzz] {name}: RSS growth {grew / 2**20:.1f} MiB over the flood")
-    assert grew < RSS_LIMIT, f"{name} grew {grew / 2**20:.1f} MiB"
+    return hostile_payloads()
 
 
 @pytest.mark.timeout(300)
@@ -287,19 +164,6 @@ def test_the_feature_service_handlers_survive_the_flood(
         logging.disable(logging.NOTSET)
     assert any(isinstance(o, FeatureFrame) for o in outputs)
     report("features", grew, capsys)
-
-
-class FakePayload:
-    """What a handler reads of a ``zenoh.ZBytes``."""
-
-    def __init__(self, data: bytes) -> None:
-        self._data = data
-
-    def __len__(self) -> int:
-        return len(self._data)
-
-    def to_bytes(self) -> bytes:
-        return self._data
 
 
 @pytest.mark.timeout(300)

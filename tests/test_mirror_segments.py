@@ -13,6 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
+import psutil
 import pytest
 import rerun_bindings
 import zenoh
@@ -20,8 +21,9 @@ from rerun.chunk import RrdReader
 from test_mirror_service import FakeRobotSide, RunningMirror, wait_until
 
 from protocol.errors import ApprenticeError
-from protocol.messages import FeatureFrame, Point, Scan, WaypointsCommand
+from protocol.messages import FeatureFrame, FeatureSpec, Point, Scan, WaypointsCommand
 from services.mirror import outputs
+from services.mirror.blueprint import build_blueprint
 from services.mirror.cli import config_from_args, parser
 from services.mirror.core import Mirror
 from services.mirror.outputs import OutputConfig, Recording, open_recording
@@ -187,3 +189,23 @@ def test_the_mirror_service_rotates_its_file_while_it_runs(
         assert RrdReader(path).recordings()[0].recording_id == recording_id
         walls = [r for r in read_rrd(path)["/r1/map/walls"] if r.t is None]
         assert walls, f"{path} lacks the static map"
+
+
+def test_sending_the_layout_again_and_again_leaves_nothing_behind(tmp_path: Path) -> None:
+    # rerun-sdk's own send_blueprint left a native stream (two threads, ~2 MB) per call.
+    save = tmp_path / "layouts.rrd"
+    recording = open_recording(OutputConfig(save=save), name="t")
+    features = {
+        f"wall.f{i}": FeatureSpec(name=f"wall.f{i}", unit="m", low=0, high=1) for i in range(64)
+    }
+    me = psutil.Process()
+    try:
+        recording.stream.send_blueprint(build_blueprint({"r1": features}))
+        threads = me.num_threads()
+        for i in range(40):
+            features[f"object.o{i}"] = None
+            recording.stream.send_blueprint(build_blueprint({"r1": features}))
+        assert me.num_threads() <= threads + 2
+    finally:
+        recording.close()
+    assert RrdReader(save).blueprints(), "the layout reached the file"

@@ -8,10 +8,12 @@ it hears of, and re-sends the layout when a robot or a feature appears.
 from __future__ import annotations
 
 import logging
+import time
 from typing import Any
 
 import rerun as rr
 
+from protocol.bus import Throttle
 from protocol.messages import (
     Boundary,
     Candidate,
@@ -29,6 +31,12 @@ from services.mirror.blueprint import build_blueprint
 from services.mirror.scene import RobotScene
 
 log = logging.getLogger("apprentice.mirror")
+_warn = Throttle(log)
+
+
+#: The layout is sent at most once per this many seconds (a burst of new robots or
+#: features becomes one layout; a layout of 64 features costs milliseconds to build).
+LAYOUT_PERIOD = 1.0
 
 
 class Mirror:
@@ -37,6 +45,8 @@ class Mirror:
     def __init__(self, recording: rr.RecordingStream, robots: tuple[str, ...] = ()) -> None:
         self.rec = recording
         self.scenes: dict[str, RobotScene] = {}
+        self._layout_sent = -float("inf")
+        self._layout_due = False
         for robot in robots:
             self.scene(robot)
         self._send_layout()
@@ -53,11 +63,10 @@ class Mirror:
         """Draw ``message`` that came on a key of ``robot``; False when it was dropped."""
         claimed = getattr(message, "robot", robot)
         if claimed != robot:
-            log.warning(
-                "dropped a %s naming robot %r that came on a key of robot %r",
-                type(message).__name__,
-                claimed,
-                robot,
+            _warn.warn(
+                f"robot/{robot}",
+                f"dropped a {type(message).__name__} naming robot {claimed!r} that came on "
+                f"a key of robot {robot!r}",
             )
             return False
         scene = self.scene(robot)
@@ -86,11 +95,14 @@ class Mirror:
                 scene.on_demo_summary(message)
             case _:
                 raise TypeError(f"the mirror cannot draw a {type(message).__name__}")
-        if scene.layout_changed:
-            self._send_layout()
+        if scene.layout_changed or self._layout_due:
+            self._layout_due = True
+            if time.monotonic() - self._layout_sent >= LAYOUT_PERIOD:
+                self._send_layout()
         return True
 
     def _send_layout(self) -> None:
+        self._layout_sent, self._layout_due = time.monotonic(), False
         for scene in self.scenes.values():
             scene.layout_changed = False
         self.rec.send_blueprint(
@@ -108,3 +120,5 @@ class Mirror:
         """Place every boundary still waiting for a pose; call before closing the recording."""
         for scene in self.scenes.values():
             scene.finish()
+        if self._layout_due:
+            self._send_layout()

@@ -98,18 +98,56 @@ class OutputConfig:
             )
 
 
+def send_blueprint(
+    recording: rr.RecordingStream, blueprint: Any, *, make_active: bool, make_default: bool
+) -> None:
+    """Send ``blueprint`` to ``recording``'s sinks, as ``RecordingStream.send_blueprint``.
+
+    rerun-sdk (0.46) builds each blueprint in a native blueprint stream of its own and
+    never drops it: every call left two threads and their memory behind (about 2 MB for
+    the mirror's layout of 64 features), so a mirror whose layout kept changing grew by
+    gigabytes. This does the same, then disconnects that stream and has Rerun clean up
+    the orphaned one. An SDK without the internals used here gets its own call.
+    """
+    try:
+        from rerun import bindings
+        from rerun.recording_stream import get_application_id
+
+        stream = rr.RecordingStream._from_native(
+            bindings.new_blueprint(
+                application_id=get_application_id(recording) or APPLICATION_ID,
+                make_default=False,
+                make_thread_default=False,
+                default_enabled=True,
+            )
+        )
+        stream.set_time("blueprint", sequence=0)
+        blueprint.to_blueprint()._log_to_stream(stream)
+        storage = stream.memory_recording().storage
+    except (AttributeError, ImportError):  # another SDK version: its own call, leak or not
+        rr.RecordingStream.send_blueprint(
+            recording, blueprint, make_active=make_active, make_default=make_default
+        )
+        return
+    bindings.send_blueprint(storage, make_active, make_default, recording=recording.to_native())
+    bindings.disconnect(recording=stream.to_native())
+    del storage, stream
+    bindings.flush_and_cleanup_orphaned_recordings()
+
+
 class MirrorStream(rr.RecordingStream):
     """The recording stream the mirror draws into, remembering what a new file needs.
 
     Rerun sends a sink attached by ``set_sinks`` only what is logged after it, so a new
     file would lack the map and the layout. This stream keeps the last static row of
-    each entity and archetype, the last blueprint and the recording's name (all small and
-    bounded by the entities drawn), and :meth:`switch_sinks` sends them again.
+    each entity and archetype (a static ``Clear`` forgets the entity's), the last
+    blueprint and the recording's name, and :meth:`switch_sinks` sends them again. What
+    it keeps is bounded by the entities the mirror draws (robots and features are capped).
     """
 
     def __init__(self, application_id: str) -> None:
         super().__init__(application_id)
-        self._static: dict[tuple[str, str], tuple[Any, Any, tuple[Any, ...]]] = {}
+        self._static: dict[str, dict[str, tuple[Any, tuple[Any, ...]]]] = {}
         self._blueprint: Any = None
         self._name: str | None = None
 
@@ -124,15 +162,19 @@ class MirrorStream(rr.RecordingStream):
         """``RecordingStream.log``; a static row is also kept for the next file."""
         super().log(entity_path, entity, *extra, static=static, strict=strict)
         if static:
-            key = (str(entity_path), type(entity).__name__)
-            self._static.pop(key, None)  # re-sent in the order last logged
-            self._static[key] = (entity_path, entity, extra)
+            path = str(entity_path)
+            if isinstance(entity, rr.Clear):
+                self._static.pop(path, None)  # a new file never had it
+            else:
+                rows = self._static.setdefault(path, {})
+                rows[type(entity).__name__] = (entity, extra)
 
     def send_blueprint(
         self, blueprint: Any, *, make_active: bool = True, make_default: bool = True
     ) -> None:
-        """``RecordingStream.send_blueprint``; the blueprint is kept for the next file."""
-        super().send_blueprint(blueprint, make_active=make_active, make_default=make_default)
+        """``RecordingStream.send_blueprint`` without its leak; the blueprint is kept for
+        the next file (see :func:`send_blueprint`)."""
+        send_blueprint(self, blueprint, make_active=make_active, make_default=make_default)
         self._blueprint = blueprint
 
     def send_recording_name(self, name: str) -> None:
@@ -143,7 +185,7 @@ class MirrorStream(rr.RecordingStream):
     @property
     def static_rows(self) -> int:
         """How many static rows a new file begins with."""
-        return len(self._static)
+        return sum(len(rows) for rows in self._static.values())
 
     def switch_sinks(self, *sinks: Any) -> None:
         """Replace the sinks (a replaced file is finished, footer and all), then send the
@@ -155,10 +197,11 @@ class MirrorStream(rr.RecordingStream):
         self.set_sinks(*sinks)
         if self._name is not None:
             super().send_recording_name(self._name)
-        for entity_path, entity, extra in list(self._static.values()):
-            super().log(entity_path, entity, *extra, static=True)
+        for path, rows in list(self._static.items()):
+            for entity, extra in rows.values():
+                super().log(path, entity, *extra, static=True)
         if self._blueprint is not None:
-            super().send_blueprint(self._blueprint, make_active=False, make_default=True)
+            send_blueprint(self, self._blueprint, make_active=False, make_default=True)
 
 
 #: How often (s) the size of the file being written is looked at.

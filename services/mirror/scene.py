@@ -17,7 +17,9 @@ from dataclasses import dataclass
 import rerun as rr
 
 from protocol.boxes import box_name
+from protocol.bus import Throttle
 from protocol.messages import (
+    MAX_FEATURES,
     Boundary,
     Candidate,
     DemoEnded,
@@ -42,6 +44,7 @@ from services.mirror.squares import BoundarySquares
 from sim.robot import GRASP_OFFSET
 
 log = logging.getLogger("apprentice.mirror")
+_warn = Throttle(log)
 
 #: How far (s) a marker may sit from the nearest valid feature value it is drawn at.
 VALUE_GAP = 1.0
@@ -54,6 +57,19 @@ IDLE_PERIOD = 2.0
 #: The path gets a new segment once the robot moved this far (m): fine enough to see,
 #: and a log call per state at walking speed would cost more than the rest of the tick.
 PATH_STEP = 0.05
+#: Markers waiting for the frames of their time, at most (the oldest give way first).
+MAX_WAITING_MARKS = 1000
+#: Demonstration ids remembered per robot (for duplicate starts and frame counts).
+MAX_DEMO_IDS = 256
+#: Segments a summary's line in the event log lists at most.
+SUMMARY_SEGMENTS = 50
+
+
+def _bump(counts: dict[str | None, int], key: str | None) -> None:
+    """Count ``key``, forgetting the oldest key past :data:`MAX_DEMO_IDS`."""
+    counts[key] = counts.pop(key, 0) + 1  # the newest last
+    if len(counts) > MAX_DEMO_IDS:
+        del counts[next(iter(counts))]
 
 
 @dataclass(frozen=True)
@@ -76,6 +92,7 @@ class RobotScene:
         #: names; the spec is None for a feature no announcement described.
         self.features: dict[str, FeatureSpec | None] = {}
         self._specs: dict[str, FeatureSpec] = {}
+        self._selection: set[str] = set()  # the names the last announcement selected
         self.layout_changed = True
         self.world: str | None = None
         for entity in self.paths.spatial:  # world y-up, as the console and path.png
@@ -96,7 +113,7 @@ class RobotScene:
         self._gripper: GripperState | None = None
         self._gripper_t: float | None = None  # time of the last state (the step's corner)
         self._gripper_since: float | None = None  # time the gripper took its last state
-        self._demos_started: set[str] = set()
+        self._demos_started: dict[str | None, int] = {}
         self._frames: dict[str | None, int] = {}
         self._squares = BoundarySquares(recording, self.paths.boundaries, robot)
         #: True while the robot stands still: states, scans, detections and frames outside a
@@ -118,8 +135,9 @@ class RobotScene:
 
     def _announce(self, specs: list[FeatureSpec]) -> None:
         """A selection was announced: its features, in its order, are the series shown."""
+        self._selection = {spec.name for spec in specs}
+        specs = [spec for spec in specs if self._series_of(spec.name) is not None]
         for spec in specs:
-            self._series_of(spec.name)
             if self._specs.get(spec.name) != spec:
                 self._specs[spec.name] = spec
                 unit = f" [{spec.unit}]" if spec.unit else ""
@@ -133,17 +151,36 @@ class RobotScene:
             self.features = shown
             self.layout_changed = True
 
-    def _known_feature(self, name: str) -> None:
-        """A frame or candidate names ``name``: show it even if no selection announced it."""
-        self._series_of(name)
+    def _known_feature(self, name: str) -> bool:
+        """A frame or candidate names ``name``: show it even if no selection announced it.
+
+        False when it is not shown (see :meth:`_series_of`).
+        """
+        series = self._series_of(name)
+        if series is None:
+            return False
+        self._series[name] = self._series.pop(name)  # the most recently named last
         if name not in self.features:
             self.features[name] = self._specs.get(name)
             self.layout_changed = True
+        return True
 
-    def _series_of(self, name: str) -> SeriesHistory:
-        """The value history of ``name``, created (with its series' styles) on first use."""
+    def _series_of(self, name: str) -> SeriesHistory | None:
+        """The value history of ``name``, created (with its series' styles) on first use.
+
+        A robot has at most :data:`MAX_FEATURES` series, so made-up names cannot grow
+        its panels: past that, a new name takes the place of the one named longest ago
+        outside the last announced selection, or is not drawn (None) when there is none.
+        """
         series = self._series.get(name)
         if series is None:
+            if len(self._series) >= MAX_FEATURES and not self._evict():
+                _warn.warn(
+                    f"features/{self.robot}",
+                    f"feature {name!r} of robot {self.robot} not drawn: it already has "
+                    f"{MAX_FEATURES} feature series, the most a selection can have",
+                )
+                return None
             series = self._series[name] = SeriesHistory()
             if name not in self._specs:
                 self.rec.log(self.paths.feature(name), rr.SeriesLines(names=name), static=True)
@@ -165,6 +202,28 @@ class RobotScene:
                 static=True,
             )
         return series
+
+    def _evict(self) -> bool:
+        """Forget the series named longest ago that the last selection does not hold."""
+        victim = next((n for n in self._series if n not in self._selection), None)
+        if victim is None:
+            return False
+        _warn.warn(
+            f"evict/{self.robot}",
+            f"robot {self.robot} has {MAX_FEATURES} feature series: {victim!r}, outside the "
+            "selection, gives way to a new one",
+        )
+        del self._series[victim]
+        self._specs.pop(victim, None)
+        if self.features.pop(victim, ...) is not ...:
+            self.layout_changed = True
+        for entity in (
+            self.paths.feature(victim),
+            self.paths.candidates(victim),
+            self.paths.boundary_marks(victim),
+        ):
+            self.rec.log(entity, rr.Clear(recursive=False), static=True)
+        return True
 
     # --- robot service -----------------------------------------------------------------------
 
@@ -193,12 +252,10 @@ class RobotScene:
         self.counts["states"] += 1
         t, pose = state.t, state.pose
         if self._last_t is not None and t < self._last_t - 1e-9:
-            log.warning(
-                "sim time of robot %s went back from %.2f s to %.2f s (robot restarted?): "
-                "starting a new path",
-                self.robot,
-                self._last_t,
-                t,
+            _warn.warn(
+                f"time-back/{self.robot}",
+                f"sim time of robot {self.robot} went back from {self._last_t:.2f} s to "
+                f"{t:.2f} s (robot restarted?): starting a new path",
             )
             self._poses = PoseHistory()
             self._path_end = None
@@ -311,12 +368,13 @@ class RobotScene:
     def on_frame(self, frame: FeatureFrame) -> None:
         """One point on each feature's series; a ``None`` value leaves a gap."""
         self.counts["frames"] += 1
-        self._frames[frame.demo] = self._frames.get(frame.demo, 0) + 1
+        _bump(self._frames, frame.demo)
         self._at(frame.t)
         # Every frame of a demonstration is drawn; between them, a still robot's once a while.
         thin = frame.demo is None and self.idle and not self._due("frame", frame.t)
         for name, value in frame.values.items():
-            self._known_feature(name)
+            if not self._known_feature(name):
+                continue
             if value is not None:
                 self._series[name].add(frame.t, value)
             if thin:
@@ -341,7 +399,8 @@ class RobotScene:
                 continue
             names = list(self.features) if mark.feature is None else [mark.feature]
             for name in names:
-                value = self._series[name].nearest(mark.t, VALUE_GAP)
+                series = self._series.get(name)  # None: given way to another since
+                value = None if series is None else series.nearest(mark.t, VALUE_GAP)
                 if value is None:
                     log.debug("no value of %s near t=%.2f: marker not drawn", name, mark.t)
                     continue
@@ -359,12 +418,26 @@ class RobotScene:
     def on_candidate(self, candidate: Candidate) -> None:
         """A marker on the candidate's feature series at the value it had then."""
         self.counts["candidates"] += 1
-        self._known_feature(candidate.feature)
-        self._series_marks.append(_SeriesMark(candidate.t, candidate.feature, boundary=False))
+        if not self._known_feature(candidate.feature):
+            return
+        self._mark(_SeriesMark(candidate.t, candidate.feature, boundary=False))
+
+    def _mark(self, mark: _SeriesMark) -> None:
+        """Keep ``mark`` until the frames of its time arrive (at most
+        :data:`MAX_WAITING_MARKS` wait: one far in the future must not pile up)."""
+        if len(self._series_marks) >= MAX_WAITING_MARKS:
+            del self._series_marks[0]
+            _warn.warn(
+                f"marks/{self.robot}",
+                f"robot {self.robot}: {MAX_WAITING_MARKS} markers wait for frames of their "
+                "time; the oldest is dropped",
+            )
+        self._series_marks.append(mark)
         self._draw_series_marks(final=False)
 
-    def on_boundary(self, boundary: Boundary) -> None:
-        """Log the event, mark every feature series, and draw the square once placed."""
+    def on_boundary(self, boundary: Boundary, *, place: bool = True) -> None:
+        """Log the event, mark every feature series, and draw the square once placed
+        (``place`` False: the caller places the squares once, after several)."""
         if not self._squares.add(boundary):
             return
         b = boundary
@@ -382,9 +455,9 @@ class RobotScene:
             ", ".join(b.features),
         )
         self.counts["boundaries"] += 1
-        self._series_marks.append(_SeriesMark(b.t, None, boundary=True))
-        self._draw_series_marks(final=False)
-        self._squares.place(self._poses, final=False)
+        self._mark(_SeriesMark(b.t, None, boundary=True))
+        if place:
+            self._squares.place(self._poses, final=False)
 
     # --- demonstration lifecycle -------------------------------------------------------------
 
@@ -393,7 +466,7 @@ class RobotScene:
         self.counts["demo events"] += 1
         if started.demo in self._demos_started:
             return  # the same announcement from history and live
-        self._demos_started.add(started.demo)
+        _bump(self._demos_started, started.demo)
         self._announce(list(started.features))
         self._at(started.t)
         self.rec.log(self.paths.boundaries, rr.Clear(recursive=False))
@@ -429,12 +502,15 @@ class RobotScene:
         """Log the segmentation of a finished demonstration, segment by segment."""
         self.counts["demo events"] += 1
         for boundary in summary.boundaries:  # a late mirror may have missed some live
-            self.on_boundary(boundary)
+            self.on_boundary(boundary, place=False)
+        self._squares.place(self._poses, final=False)
         segments = "; ".join(
             f"{s.index} [{s.t_start:.1f}-{s.t_end:.1f} s]"
             + (f" {', '.join(s.features)}" if s.features else "")
-            for s in summary.segments
+            for s in summary.segments[:SUMMARY_SEGMENTS]
         )
+        if len(summary.segments) > SUMMARY_SEGMENTS:
+            segments += f"; ... ({len(summary.segments) - SUMMARY_SEGMENTS} more)"
         self._event(
             summary.t_end,
             f"demo {summary.demo} segmented: {len(summary.boundaries)} boundaries, "

@@ -242,29 +242,14 @@ def run(
 def _subscribe(session: zenoh.Session, robot: str, inbox: Inbox, maps: MapFetcher) -> list[Any]:
     """Declare every subscription of the mirror; returns them for undeclaring."""
     declared: list[Any] = []
-
-    def handler(kind: str) -> Callable[[zenoh.Sample], None]:
-        store = inbox.put_ring if kind in RING_DEPTH else inbox.put
-
-        def on_sample(sample: zenoh.Sample) -> None:
-            if sample.kind != zenoh.SampleKind.PUT:
-                return
-            payload = payload_of(sample, MAX_PAYLOAD_BYTES)
-            if payload is None:  # refused before it is copied or queued
-                inbox.put("oversized", str(sample.key_expr), len(sample.payload))
-                return
-            store(kind, str(sample.key_expr), payload)
-
-        return on_sample
-
     for kind, (key_of, _) in PLAIN.items():
-        declared.append(session.declare_subscriber(key_of(robot), handler(kind)))
+        declared.append(session.declare_subscriber(key_of(robot), sample_handler(inbox, kind)))
     for kind, (key_of, _) in WITH_HISTORY.items():
         key = key_of(robot)
         sub = zext.declare_advanced_subscriber(
             session,
             key,
-            handler(kind),
+            sample_handler(inbox, kind),
             history=zext.HistoryConfig(detect_late_publishers=True),
             recovery=zext.RecoveryConfig(heartbeat=True, periodic_queries=None),
             subscriber_detection=True,
@@ -288,6 +273,24 @@ def _subscribe(session: zenoh.Session, robot: str, inbox: Inbox, maps: MapFetche
         )
     )
     return declared
+
+
+def sample_handler(inbox: Inbox, kind: str) -> Callable[[zenoh.Sample], None]:
+    """The Zenoh callback of the subscription to ``kind``: it only stores the payload
+    (sensor samples in their ring, everything else in the FIFO), refusing an oversized
+    one before it is copied."""
+    store = inbox.put_ring if kind in RING_DEPTH else inbox.put
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        if sample.kind != zenoh.SampleKind.PUT:
+            return
+        payload = payload_of(sample, MAX_PAYLOAD_BYTES)
+        if payload is None:  # refused before it is copied or queued
+            inbox.put("oversized", str(sample.key_expr), len(sample.payload))
+            return
+        store(kind, str(sample.key_expr), payload)
+
+    return on_sample
 
 
 def _on_miss(inbox: Inbox, key: str) -> Callable[[zext.Miss], None]:

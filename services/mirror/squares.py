@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import rerun as rr
 
+from protocol.bus import Throttle
 from protocol.messages import Boundary
 from services.mirror import drawing
 from services.mirror.history import PoseHistory
@@ -21,8 +22,16 @@ from services.mirror.paths import TIMELINE
 
 log = logging.getLogger("apprentice.mirror")
 
+_warn = Throttle(log)
+
 #: How far (s) outside the poses seen a boundary may be and still be drawn at the nearest.
 POSE_GAP = 1.0
+#: Boundaries drawn per demonstration at most (a real one has tens): redrawing a
+#: demonstration's squares costs the square of their number, so made-up indices must
+#: not grow it.
+MAX_SQUARES = 64
+#: Demonstrations whose squares are kept per robot (the newest; older ones stay drawn).
+MAX_DEMOS = 32
 
 
 @dataclass
@@ -47,9 +56,22 @@ class BoundarySquares:
         return len(self._demos.get(demo, {}))
 
     def add(self, boundary: Boundary) -> bool:
-        """Keep ``boundary`` for placing; False when it is one already kept (a duplicate)."""
-        squares = self._demos.setdefault(boundary.demo, {})
+        """Keep ``boundary`` for placing; False when it is one already kept (a duplicate)
+        or one past :data:`MAX_SQUARES` of its demonstration."""
+        squares = self._demos.get(boundary.demo)
+        if squares is None:
+            if len(self._demos) >= MAX_DEMOS:  # forget the oldest demonstration
+                oldest = self._demos.pop(next(iter(self._demos)))
+                self._unsettled -= sum(not s.settled for s in oldest.values())
+            squares = self._demos[boundary.demo] = {}
         old = squares.get(boundary.index)
+        if old is None and len(squares) >= MAX_SQUARES:
+            _warn.warn(
+                f"squares/{self.robot}",
+                f"boundary {boundary.index} of demo {boundary.demo} of robot {self.robot}: "
+                f"already {MAX_SQUARES} boundaries in that demonstration, the most drawn",
+            )
+            return False
         if old is not None and old.boundary == boundary:
             log.debug(
                 "boundary %d of demo %s again (history and live overlap): ignored",
@@ -58,12 +80,10 @@ class BoundarySquares:
             )
             return False
         if old is not None:
-            log.warning(
-                "boundary %d of demo %s changed from t=%.2f to t=%.2f: redrawn",
-                boundary.index,
-                boundary.demo,
-                old.boundary.t,
-                boundary.t,
+            _warn.warn(
+                f"changed/{self.robot}",
+                f"boundary {boundary.index} of demo {boundary.demo} changed from "
+                f"t={old.boundary.t:.2f} to t={boundary.t:.2f}: redrawn",
             )
         if old is None or old.settled:
             self._unsettled += 1
@@ -95,13 +115,11 @@ class BoundarySquares:
                     if xy is None:
                         square.settled = True
                         self._unsettled -= 1
-                        log.warning(
-                            "boundary %d of demo %s at t=%.2f s: the mirror saw no pose of "
-                            "robot %s near that time, so it is not drawn on the map",
-                            square.boundary.index,
-                            demo,
-                            t,
-                            self.robot,
+                        _warn.warn(
+                            f"no-pose/{self.robot}",
+                            f"boundary {square.boundary.index} of demo {demo} at t={t:.2f} s: "
+                            f"the mirror saw no pose of robot {self.robot} near that time, "
+                            "so it is not drawn on the map",
                         )
                         continue
                 if xy is None:
