@@ -24,7 +24,7 @@ from protocol.messages import (
     decode,
     encode,
 )
-from sim.simulation import Simulation
+from services.robot.translate import wire_map
 from sim.worlds import load
 from tui.geometry import CellFrame, Track
 from tui.mapdraw import (
@@ -51,7 +51,7 @@ def per_call(fn: Callable[[], object], seconds: float = 1.0) -> float:
 
 def main() -> None:
     """Print the measurements."""
-    world = Simulation(load("single-room"), seed=0).map("r1")
+    world = wire_map("r1", load("single-room"))
     track = Track()
     for i in range(5000):  # a long demonstration: 5000 kept poses round the room
         a = i / 5000 * 2 * math.pi

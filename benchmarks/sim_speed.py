@@ -3,7 +3,8 @@
 Run: ``/work/venv/bin/python benchmarks/sim_speed.py [--seconds 60]``
 
 For each world the robot drives a long waypoint route while, as the robot service does,
-a state message is built and encoded at 20 Hz and detections and a laser scan at 10 Hz.
+a state message is built (translated from the sim's status) and encoded at 20 Hz and
+detections and a laser scan at 10 Hz.
 Printed beside it, from the same run: the physics alone (no sensors, no messages), the
 time per laser scan (181 beams, ``mj_multiRay``), per camera check, and per plan
 (start to the route's second-to-last point; multi-room's crosses rooms).
@@ -18,8 +19,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from protocol.messages import Point, WaypointsCommand, encode
+from protocol.messages import encode
+from services.robot import translate
 from sim.simulation import Simulation
+from sim.types import Point, Waypoints
 from sim.worlds import load
 
 ROUTES = {
@@ -33,18 +36,18 @@ def run_world(name: str, seconds: float, sensors: bool) -> tuple[float, float]:
     """Sim seconds per wall second, and sim seconds covered, driving ``name``'s route."""
     sim = Simulation(load(name), seed=0)
     route = ROUTES[name]
-    sim.command(WaypointsCommand(action="append", points=[Point(x, y) for x, y in route]))
+    sim.command(Waypoints("append", tuple(Point(x, y) for x, y in route)))
     start = time.perf_counter()
     while sim.t < seconds:
         if not sim.busy:  # route done: drive it again, backwards
             route = route[::-1]
-            sim.command(WaypointsCommand(action="append", points=[Point(x, y) for x, y in route]))
+            sim.command(Waypoints("append", tuple(Point(x, y) for x, y in route)))
         sim.step()
         if sensors and sim.ticks % 2 == 0:
-            encode(sim.state("r1"))
+            encode(translate.state_message(sim, "r1"))
             if sim.ticks % 4 == 0:
-                encode(sim.detections_message("r1"))
-                encode(sim.scan_message("r1"))
+                encode(translate.detections_message(sim, "r1"))
+                encode(translate.scan_message(sim, "r1"))
     wall = time.perf_counter() - start
     return sim.t / wall, sim.t
 

@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from protocol.messages import Obstacle, Wall
+from sim.types import Obstacle, Wall
 
 Array = npt.NDArray[np.float64]
 

@@ -17,8 +17,8 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from protocol.messages import GripperState
 from sim.robot import LIFT_RAISED, PADDLE_CLOSED
+from sim.types import GripperStatus
 
 #: Motor speeds of the paddles and the lift, m/s.
 PADDLE_SPEED = 0.3
@@ -88,9 +88,9 @@ class Gripper:
         """True while an action is in progress."""
         return self._action is not None
 
-    def state(self) -> GripperState:
+    def status(self) -> GripperStatus:
         """What the robot reports: paddles open, lift raised, the box held."""
-        return GripperState(
+        return GripperStatus(
             open=self.paddles.target == 0.0,
             raised=self.lift.target > 0.0,
             holding=self.holding,

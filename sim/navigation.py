@@ -12,15 +12,12 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 from sim.errors import CommandRejected
 from sim.follower import PurePursuit, Route, wrap
 from sim.gripper import Gripper
 from sim.planner import GridPlanner
-
-if TYPE_CHECKING:
-    from protocol.messages import TaskStatus
+from sim.types import JobProgress
 
 XY = tuple[float, float]
 Pose = tuple[float, float, float]
@@ -222,14 +219,12 @@ class Navigator:
         """True while tasks are queued or a route is active."""
         return bool(self.queue) or self.route is not None
 
-    def task_status(self) -> TaskStatus | None:
-        """The latest take or put as the protocol reports it (``None``: there was none)."""
-        from protocol.messages import TaskStatus
-
+    def job_progress(self) -> JobProgress | None:
+        """How the latest take or put goes (``None``: there was none)."""
         job = self.job
         if job is None:
             return None
-        return TaskStatus(
+        return JobProgress(
             id=job.id,
             kind=job.kind,  # type: ignore[arg-type]
             box=job.box,

@@ -10,15 +10,16 @@ segment keeps the robot's clearance. A goal in plain sight skips the search.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from protocol.messages import WorldMap
 from sim.errors import CommandRejected
 from sim.geometry import Clearance
 from sim.robot import RADIUS
+from sim.types import Bounds, Obstacle, Wall
 
 XY = tuple[float, float]
 
@@ -27,11 +28,16 @@ MARGIN = 0.05
 
 
 class GridPlanner:
-    """Plans collision-free polylines between map points for a round robot."""
+    """Plans collision-free polylines between map points for a round robot.
+
+    The grid covers ``bounds``; ``walls`` and ``obstacles`` are the solids (a world's).
+    """
 
     def __init__(
         self,
-        world_map: WorldMap,
+        bounds: Bounds,
+        walls: Sequence[Wall],
+        obstacles: Sequence[Obstacle] = (),
         *,
         radius: float = RADIUS,
         margin: float = MARGIN,
@@ -39,8 +45,8 @@ class GridPlanner:
     ) -> None:
         self.inflation = radius + margin
         self.resolution = resolution
-        self.bounds = world_map.bounds
-        self.clearance = Clearance(world_map.walls, world_map.obstacles)
+        self.bounds = bounds
+        self.clearance = Clearance(walls, obstacles)
         b = self.bounds
         self.nx = max(1, math.ceil((b.xmax - b.xmin) / resolution))
         self.ny = max(1, math.ceil((b.ymax - b.ymin) / resolution))

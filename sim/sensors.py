@@ -15,9 +15,9 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from protocol.messages import Detection
 from sim.errors import SimError
 from sim.robot import GROUP_OBJECTS, GROUP_WORLD
+from sim.types import Detection
 
 #: Ray filter: 1 for each geom group a sensor sees (mjNGROUP = 6 groups).
 WORLD_GROUPS = np.zeros(6, dtype=np.uint8)

@@ -1,16 +1,18 @@
 """One simulated robot in one world: MuJoCo model and data, sensors, gripper, task queue.
 
-:class:`Simulation` is everything the robot service needs and nothing of Zenoh, so a
-scenario can also drive it in-process::
+:class:`Simulation` is everything the robot service needs and nothing of Zenoh or the
+wire: it takes and returns the plain types of :mod:`sim.types` (the robot service
+translates them to messages), so a scenario can also drive it in-process::
 
     sim = Simulation(load("single-room"), seed=0)
-    sim.command(WaypointsCommand(action="append", points=[Point(3.0, 1.8)]))
+    sim.command(Waypoints("append", (Point(3.0, 1.8),)))
     sim.run_until_idle(timeout=30.0)
-    sim.state("r1").pose
+    sim.status().pose
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 
@@ -18,23 +20,6 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
-from protocol.messages import (
-    CommandReply,
-    Detection,
-    Detections,
-    GripperCommand,
-    MapObject,
-    NavStatus,
-    PauseCommand,
-    Point,
-    Pose2D,
-    RobotState,
-    Scan,
-    StopCommand,
-    WaitCommand,
-    WaypointsCommand,
-    WorldMap,
-)
 from sim.errors import CommandRejected, SimError
 from sim.follower import Limits, PurePursuit
 from sim.gripper import Gripper
@@ -42,14 +27,27 @@ from sim.navigation import GripperTask, Navigator
 from sim.planner import GridPlanner
 from sim.robot import MAX_SPEED, MAX_WHEEL_SPEED, WHEEL_BASE, WHEEL_RADIUS
 from sim.sensors import Camera, CameraNoise, Laser
+from sim.types import (
+    Box,
+    Command,
+    Detection,
+    Grip,
+    LaserScan,
+    NavMode,
+    Pause,
+    Point,
+    Pose,
+    RobotStatus,
+    Stop,
+    Wait,
+    Waypoints,
+)
 from sim.worlds.base import World
 
 #: Control period of the follower and the gripper, s; also the step of sim time.
 CONTROL_PERIOD = 0.025
-#: At most this many points of the planned path go into a RobotState.
+#: At most this many points of the planned path go into a status.
 MAX_PATH_POINTS = 200
-
-Command = WaypointsCommand | StopCommand | PauseCommand | GripperCommand | WaitCommand
 
 
 class Simulation:
@@ -97,15 +95,15 @@ class Simulation:
             noise=camera_noise,
             rng=np.random.default_rng([seed, 1]),
         )
-        self.planner = GridPlanner(world.map())
+        self.planner = GridPlanner(world.bounds, world.walls, world.obstacles)
         limits = Limits(cruise=cruise, max_speed=max_speed)
         self.navigator = Navigator(self.planner, PurePursuit(limits))
         self.ticks = 0
-        self.paused = False  # PauseCommand: brake and start no queued task
+        self.paused = False  # Pause: brake and start no queued task
         # A velocity command (services/robot/velocity.py): (v, w) at time t, None once lapsed.
         self.override: Callable[[float], tuple[float, float] | None] | None = None
 
-    def _place_robot(self, start: Pose2D) -> None:
+    def _place_robot(self, start: Pose) -> None:
         q = self._base_qpos
         self.data.qpos[q : q + 3] = [start.x, start.y, WHEEL_RADIUS]
         self.data.qpos[q + 3 : q + 7] = [math.cos(start.theta / 2), 0, 0, math.sin(start.theta / 2)]
@@ -178,9 +176,9 @@ class Simulation:
         theta = math.atan2(2 * (w * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))
         return float(x), float(y), theta
 
-    def pose(self) -> Pose2D:
+    def pose(self) -> Pose:
         """The robot's planar pose."""
-        return Pose2D(*self.pose_tuple())
+        return Pose(*self.pose_tuple())
 
     def velocity(self) -> tuple[float, float]:
         """``(v, omega)``: forward speed (m/s) and yaw rate (rad/s) of the base."""
@@ -190,49 +188,40 @@ class Simulation:
         v = qvel[0] * math.cos(theta) + qvel[1] * math.sin(theta)
         return float(v), float(qvel[5])
 
-    def state(self, robot: str) -> RobotState:
-        """The :class:`RobotState` message for this instant."""
+    def status(self) -> RobotStatus:
+        """What the robot reports about itself at this instant."""
         v, w = self.velocity()
         nav = self.navigator
-        status: NavStatus = "blocked" if nav.blocked else "driving" if nav.driving else "idle"
-        return RobotState(
-            robot=robot,
+        mode: NavMode = "blocked" if nav.blocked else "driving" if nav.driving else "idle"
+        return RobotStatus(
             t=self.t,
             pose=self.pose(),
             v=v,
             omega=w,
-            gripper=self.gripper.state(),
-            nav=status,
+            gripper=self.gripper.status(),
+            nav=mode,
             waypoints=[Point(x, y) for x, y in nav.waypoints()],
             path=[Point(x, y) for x, y in nav.remaining_path(MAX_PATH_POINTS)],
             tasks_done=nav.tasks_done,
             tasks_pending=len(nav.queue),
             paused=self.paused,
-            task=nav.task_status(),
+            job=nav.job_progress(),
         )
 
     def scan(self) -> npt.NDArray[np.float64]:
         """One laser scan (ranges in metres, from the robot's pose, noisy)."""
         return self.laser.scan()
 
-    def scan_message(self, robot: str) -> Scan:
-        """The :class:`Scan` message of a fresh scan."""
-        return Scan(
-            robot=robot,
-            t=self.t,
-            angle_min=self.laser.angle_min,
-            angle_increment=self.laser.angle_increment,
-            range_max=self.laser.range_max,
-            ranges=[float(r) for r in self.scan()],
+    def laser_scan(self) -> LaserScan:
+        """A fresh scan with its time and beam geometry."""
+        laser = self.laser
+        return LaserScan(
+            self.t, laser.angle_min, laser.angle_increment, laser.range_max, self.scan()
         )
 
     def detections(self) -> list[Detection]:
         """The boxes the camera sees now (the held box is not reported)."""
         return self.camera.detections(self.pose_tuple(), exclude=self.gripper.holding)
-
-    def detections_message(self, robot: str) -> Detections:
-        """The :class:`Detections` message for this instant."""
-        return Detections(robot=robot, t=self.t, objects=self.detections())
 
     def object_positions(self) -> dict[str, tuple[float, float, float]]:
         """Where every box is now, ``(x, y, z)`` of its centre."""
@@ -241,31 +230,30 @@ class Simulation:
             for name in self._boxes
         }
 
-    def map(self, robot: str) -> WorldMap:
-        """The world map, with the boxes where they are now."""
+    def boxes(self) -> list[Box]:
+        """The world's boxes where they are now (the world's own are where they started)."""
         now = self.object_positions()
-        objects = [
-            MapObject(o.object_id, o.color, now[o.object_id][0], now[o.object_id][1], o.size)
+        return [
+            dataclasses.replace(o, x=now[o.object_id][0], y=now[o.object_id][1])
             for o in self.world.objects
         ]
-        return self.world.map(robot, objects)
 
     # --- commands --------------------------------------------------------------------
 
-    def command(self, command: Command) -> CommandReply:
+    def command(self, command: Command) -> None:
         """Carry out a teacher command; raise :class:`CommandRejected` saying why not.
 
         A refused command changes nothing: the current plan keeps running.
         """
         nav = self.navigator
         pose = self.pose_tuple()
-        if isinstance(command, StopCommand):
+        if isinstance(command, Stop):
             nav.clear()
             self.override = None  # a velocity command stops too
-        elif isinstance(command, PauseCommand):
+        elif isinstance(command, Pause):
             self.paused = command.paused
-        elif isinstance(command, WaypointsCommand):
-            points = [(p.x, p.y) for p in command.points]
+        elif isinstance(command, Waypoints):
+            points = command.points
             if command.action == "clear":
                 nav.clear()
             elif not points:
@@ -277,18 +265,17 @@ class Simulation:
                 nav.append(points, pose, heading=command.heading)
             else:
                 nav.replace(points, pose, heading=command.heading)
-        elif isinstance(command, GripperCommand):
+        elif isinstance(command, Grip):
             self._gripper(command)
-        elif isinstance(command, WaitCommand):
+        elif isinstance(command, Wait):
             nav.queue_wait(command.seconds)
         else:
             raise CommandRejected(
-                f"unknown command {type(command).__name__}: expected WaypointsCommand, "
-                "StopCommand, PauseCommand, GripperCommand or WaitCommand"
+                f"unknown command {type(command).__name__}: expected Waypoints, Stop, Pause, "
+                "Grip or Wait (sim.types)"
             )
-        return CommandReply(accepted=True)
 
-    def _gripper(self, command: GripperCommand) -> None:
+    def _gripper(self, command: Grip) -> None:
         holding = self.gripper.holding
         if not command.queued:
             if command.action == "close" and holding is not None:
@@ -296,7 +283,7 @@ class Simulation:
             self.gripper.start(command.action)
             return
         # A queued close must come after an open (or an open gripper): predict the paddles.
-        closed = not self.gripper.state().open
+        closed = not self.gripper.status().open
         for task in self.navigator.queue:
             if isinstance(task, GripperTask) and task.action in ("open", "close"):
                 closed = task.action == "close"

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 import math
 
-from protocol.messages import GripperState, Point, Pose2D, RobotState, WaitCommand, WaypointsCommand
+from protocol.messages import GripperState, Point, Pose2D, RobotState
 from services.demo import route
 from services.demo.scenarios import Done, Enters, Goto, Part, Scenario, Sees, Wait
 from services.demo.teacher import _Truth
+from sim import types as st
 from sim.navigation import PASS_RADIUS
 from sim.simulation import Simulation
 from sim.worlds import load
@@ -96,7 +97,7 @@ def test_dry_run_fires_every_builtin_trigger_kind_in_the_simulation() -> None:
 
 def test_a_waypoint_where_the_route_doubles_back_is_reached_and_counted_done() -> None:
     sim = Simulation(load("single-room"), seed=0)  # in the hallway at (0.7, 1.8), facing east
-    sim.command(WaypointsCommand(action="append", points=[Point(3.8, 1.8), Point(1.0, 1.8)]))
+    sim.command(st.Waypoints("append", (st.Point(3.8, 1.8), st.Point(1.0, 1.8))))
     closest, done_at = math.inf, None
     while sim.busy and sim.t < 60.0:
         sim.step()
@@ -113,9 +114,9 @@ def test_a_waypoint_where_the_route_doubles_back_is_reached_and_counted_done() -
 
 def test_a_queued_wait_holds_still_then_the_queue_goes_on() -> None:
     sim = Simulation(load("single-room"), seed=0)
-    sim.command(WaypointsCommand(action="append", points=[Point(2.0, 1.8)]))
-    sim.command(WaitCommand(seconds=10.0))
-    sim.command(WaypointsCommand(action="append", points=[Point(3.0, 1.8)]))
+    sim.command(st.Waypoints("append", (st.Point(2.0, 1.8),)))
+    sim.command(st.Wait(seconds=10.0))
+    sim.command(st.Waypoints("append", (st.Point(3.0, 1.8),)))
     while sim.navigator.tasks_done < 1:
         sim.step()
     arrived = sim.t

@@ -17,6 +17,7 @@ from protocol.messages import FeatureFrame, Point, WaypointsCommand
 from services.mirror import scene
 from services.mirror.core import Mirror
 from services.mirror.readback import read_rrd
+from services.robot import translate
 from sim.simulation import Simulation
 from sim.worlds import load
 
@@ -31,15 +32,15 @@ def record(path: Path, seconds: float, *, drive: bool = False, demo: str | None 
     rec = rr.RecordingStream("apprentice-test")
     rec.set_sinks(rr.FileSink(path))
     mirror = Mirror(rec, ("r1",))
-    mirror.handle("r1", sim.map("r1"))
+    mirror.handle("r1", translate.map_message(sim, "r1"))
     if drive:
-        sim.command(WaypointsCommand(action="append", points=[Point(x=3.0, y=4.0)]))
+        translate.command(sim, WaypointsCommand(action="append", points=[Point(x=3.0, y=4.0)]))
     for tick in range(round(seconds / 0.05)):
         sim.step(2)
-        mirror.handle("r1", sim.state("r1"))
+        mirror.handle("r1", translate.state_message(sim, "r1"))
         if tick % 2:
-            mirror.handle("r1", sim.scan_message("r1"))
-            mirror.handle("r1", sim.detections_message("r1"))
+            mirror.handle("r1", translate.scan_message(sim, "r1"))
+            mirror.handle("r1", translate.detections_message(sim, "r1"))
             values = {n: float(1.0 + 0.01 * rng.standard_normal()) for n in NAMES}
             frame = FeatureFrame(robot="r1", t=sim.t, seq=tick, values=values, demo=demo)
             mirror.handle("r1", frame)

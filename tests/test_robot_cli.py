@@ -49,6 +49,12 @@ def test_bad_flags_are_clear_errors(capsys: pytest.CaptureFixture[str]) -> None:
         cli.main(["--cruise", "3"])
     with pytest.raises(ApprenticeError, match="invalid robot id"):
         cli.main(["--robot", "Bad Id"])
+    # The simulation's own errors (sim knows nothing of ApprenticeError) arrive as the
+    # project's, so `apprentice robot` prints them instead of a traceback.
+    with pytest.raises(ApprenticeError, match="hallway_lenght"):
+        cli.main(["--world-param", "hallway_lenght=3"])
+    with pytest.raises(ApprenticeError, match=r"camera miss must be a probability in \[0, 1\)"):
+        cli.main(["--camera-miss", "1.5"])
 
 
 def test_the_command_runs_and_another_process_sees_its_state() -> None:

@@ -30,12 +30,14 @@ from typing import Any
 
 import pytest
 
-from protocol.messages import FeatureFrame, FeatureSpec, Point, Pose2D, WaypointsCommand
+from protocol.messages import FeatureFrame, FeatureSpec, Point, WaypointsCommand
 from services.features.engine import FeatureEngine
+from services.robot import translate
 from services.segmenter.core import Segmenter
 from services.segmenter.methods import METHODS
 from sim.sensors import CameraNoise
 from sim.simulation import Simulation
+from sim.types import Pose
 from sim.worlds import load
 
 WALLS = ("wall.left", "wall.right", "wall.front")
@@ -72,7 +74,7 @@ def record(
     """Run the simulation for ``seconds`` of sim time and return the engine's frames."""
     built = load(world, **(world_params or {}))
     if start is not None:
-        built = dataclasses.replace(built, start=Pose2D(*start))
+        built = dataclasses.replace(built, start=Pose(*start))
     sim = Simulation(
         built,
         seed=seed,
@@ -82,21 +84,21 @@ def record(
         max_speed=max(cruise, 0.8),
     )
     engine = FeatureEngine(robot="r1", rate=10.0, log_dir=tmp_path, select=features)
-    engine.set_map(sim.map("r1"))
+    engine.set_map(translate.map_message(sim, "r1"))
     assert engine.registry is not None
     if goal is not None:
-        sim.command(WaypointsCommand(action="append", points=[Point(*goal)]))
+        translate.command(sim, WaypointsCommand(action="append", points=[Point(*goal)]))
     frames: list[FeatureFrame] = []
     speeds: list[float] = []
     while sim.t < seconds - 1e-9:
         sim.step()
         if sim.ticks % STATE_EVERY:
             continue
-        state = sim.state("r1")
+        state = translate.state_message(sim, "r1")
         out = engine.on_state(state)
         if sim.ticks % SCAN_EVERY == 0:
-            out += engine.on_detections(sim.detections_message("r1"))
-            out += engine.on_scan(sim.scan_message("r1"))
+            out += engine.on_detections(translate.detections_message(sim, "r1"))
+            out += engine.on_scan(translate.scan_message(sim, "r1"))
         made = [o for o in out if isinstance(o, FeatureFrame)]
         frames += made
         speeds += [state.v] * len(made)

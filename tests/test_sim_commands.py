@@ -10,23 +10,16 @@ import math
 
 import pytest
 
-from protocol.messages import (
-    GripperCommand,
-    PauseCommand,
-    Point,
-    Pose2D,
-    StopCommand,
-    WaypointsCommand,
-)
 from sim.errors import CommandRejected
 from sim.robot import grasp_point
 from sim.simulation import Simulation
+from sim.types import Grip, Pause, Point, Pose, Stop, Waypoints
 from sim.worlds import load
 from sim.worlds.base import World, rect_room
 
 
-def append(*points: tuple[float, float]) -> WaypointsCommand:
-    return WaypointsCommand(action="append", points=[Point(x, y) for x, y in points])
+def append(*points: tuple[float, float]) -> Waypoints:
+    return Waypoints("append", tuple(Point(x, y) for x, y in points))
 
 
 @pytest.fixture
@@ -37,13 +30,13 @@ def sim() -> Simulation:
 def test_waypoints_are_driven_in_order_through_the_queue(sim: Simulation) -> None:
     sim.command(append((2.0, 1.8), (3.0, 2.0)))
     sim.command(append((3.5, 1.6)))
-    state = sim.state("r1")
+    state = sim.status()
     assert [(p.x, p.y) for p in state.waypoints] == [(2.0, 1.8), (3.0, 2.0), (3.5, 1.6)]
     assert state.tasks_pending == 3
     sim.step()
-    assert sim.state("r1").nav == "driving" and len(sim.state("r1").path) >= 2
+    assert sim.status().nav == "driving" and len(sim.status().path) >= 2
     assert sim.run_until_idle(60.0)
-    state = sim.state("r1")
+    state = sim.status()
     assert state.tasks_done == 3 and state.tasks_pending == 0 and state.waypoints == []
     assert math.hypot(state.pose.x - 3.5, state.pose.y - 1.6) < 0.05
 
@@ -51,20 +44,20 @@ def test_waypoints_are_driven_in_order_through_the_queue(sim: Simulation) -> Non
 def test_replace_clear_and_stop(sim: Simulation) -> None:
     sim.command(append((4.0, 1.8)))
     sim.advance(2.0)
-    sim.command(WaypointsCommand(action="replace", points=[Point(1.5, 1.8)]))
-    assert [(p.x, p.y) for p in sim.state("r1").waypoints] == [(1.5, 1.8)]
+    sim.command(Waypoints("replace", (Point(1.5, 1.8),)))
+    assert [(p.x, p.y) for p in sim.status().waypoints] == [(1.5, 1.8)]
     assert sim.run_until_idle(30.0)
     assert abs(sim.pose().x - 1.5) < 0.05
     sim.command(append((4.0, 1.8)))
     sim.advance(2.0)
-    sim.command(WaypointsCommand(action="clear"))
-    assert sim.state("r1").tasks_pending == 0
+    sim.command(Waypoints("clear"))
+    assert sim.status().tasks_pending == 0
     assert sim.run_until_idle(5.0)  # brakes to a standstill short of the goal
     assert sim.pose().x < 3.5 and abs(sim.velocity()[0]) < 0.02
     sim.command(append((4.0, 1.8)))
     sim.advance(2.0)
-    sim.command(StopCommand())
-    assert sim.state("r1").tasks_pending == 0
+    sim.command(Stop())
+    assert sim.status().tasks_pending == 0
     assert sim.run_until_idle(5.0)
 
 
@@ -74,14 +67,14 @@ def test_queued_gripper_action_runs_after_the_waypoints_before_it() -> None:
     box = world.places["red-1"]
     pre = (box.x + 1.0, box.y)
     sim.command(append(pre, grasp_point(box.x, box.y, *pre)))
-    sim.command(GripperCommand(action="close", queued=True))
+    sim.command(Grip(action="close", queued=True))
     sim.command(append((5.0, 3.0)))
-    assert sim.state("r1").tasks_pending == 4
-    while sim.state("r1").tasks_done < 2:  # still driving: the paddles stay open
-        assert sim.state("r1").gripper.open
+    assert sim.status().tasks_pending == 4
+    while sim.status().tasks_done < 2:  # still driving: the paddles stay open
+        assert sim.status().gripper.open
         sim.step()
     assert sim.run_until_idle(60.0)
-    state = sim.state("r1")
+    state = sim.status()
     assert state.tasks_done == 4 and state.gripper.holding == "red-1"
     assert math.hypot(state.pose.x - 5.0, state.pose.y - 3.0) < 0.05
 
@@ -91,7 +84,7 @@ def test_a_short_leg_behind_is_driven_backwards_then_the_route_goes_on(sim: Simu
     assert sim.run_until_idle(30.0)
     sim.command(append((2.4, 1.8), (3.5, 2.0)))  # back off 0.6 m, then forwards again
     headings, speeds = [], []
-    while sim.state("r1").tasks_done < 2:
+    while sim.status().tasks_done < 2:
         sim.step()
         headings.append(sim.pose_tuple()[2])
         speeds.append(sim.velocity()[0])
@@ -104,15 +97,15 @@ def test_a_short_leg_behind_is_driven_backwards_then_the_route_goes_on(sim: Simu
 def test_an_immediate_gripper_action_runs_while_driving(sim: Simulation) -> None:
     sim.command(append((4.0, 1.8)))
     sim.advance(1.0)
-    sim.command(GripperCommand(action="lift"))
-    assert sim.state("r1").gripper.raised and sim.state("r1").nav == "driving"
+    sim.command(Grip(action="lift"))
+    assert sim.status().gripper.raised and sim.status().nav == "driving"
 
 
 def assert_refused_and_unchanged(sim: Simulation, command: object, match: str) -> None:
-    before = sim.state("r1")
+    before = sim.status()
     with pytest.raises(CommandRejected, match=match):
         sim.command(command)  # type: ignore[arg-type]
-    after = sim.state("r1")
+    after = sim.status()
     assert after.waypoints == before.waypoints and after.tasks_pending == before.tasks_pending
     assert after.gripper == before.gripper
 
@@ -131,23 +124,21 @@ def test_bad_waypoints_are_refused_and_the_plan_keeps_running(sim: Simulation) -
             append((5.0, 5.0), (float("nan"), 1.0)),
             "waypoint 2 has a coordinate that is not a finite",
         ),
-        (WaypointsCommand(action="append"), "needs at least one point"),
-        (WaypointsCommand(action="replace"), "needs at least one point.*clear"),
+        (Waypoints("append"), "needs at least one point"),
+        (Waypoints("replace"), "needs at least one point.*clear"),
     ]
     for command, match in cases:
         assert_refused_and_unchanged(sim, command, match)
     # A refused replace keeps the old plan too.
-    assert_refused_and_unchanged(
-        sim, WaypointsCommand(action="replace", points=[Point(99.0, 0.0)]), "outside the map"
-    )
+    assert_refused_and_unchanged(sim, Waypoints("replace", (Point(99.0, 0.0),)), "outside the map")
     assert sim.run_until_idle(30.0)
-    assert abs(sim.pose().x - 4.0) < 0.05 and sim.state("r1").tasks_done == 1
+    assert abs(sim.pose().x - 4.0) < 0.05 and sim.status().tasks_done == 1
 
 
 def test_an_unreachable_goal_is_refused() -> None:
     # A closed 2 x 2 m room inside a 10 x 10 m one: its inside is free but walled off.
     walls = (*rect_room(0.0, 0.0, 10.0, 10.0), *rect_room(6.0, 6.0, 8.0, 8.0))
-    world = World(name="test-closed", walls=tuple(walls), start=Pose2D(2.0, 2.0, 0.0))
+    world = World(name="test-closed", walls=tuple(walls), start=Pose(2.0, 2.0, 0.0))
     sim = Simulation(world)
     assert_refused_and_unchanged(sim, append((7.0, 7.0)), "no path to waypoint 1.*walled off")
     # The second point of a command is planned from the first.
@@ -161,32 +152,32 @@ def test_gripper_refusals(sim: Simulation) -> None:
     box = world.places["red-1"]
     pre = (box.x + 1.0, box.y)
     psim.command(append(pre, grasp_point(box.x, box.y, *pre)))
-    psim.command(GripperCommand(action="close", queued=True))
+    psim.command(Grip(action="close", queued=True))
     assert_refused_and_unchanged(
-        psim, GripperCommand(action="close", queued=True), "will still be closed.*open first"
+        psim, Grip(action="close", queued=True), "will still be closed.*open first"
     )
     assert psim.run_until_idle(60.0)
-    assert psim.state("r1").gripper.holding == "red-1"
-    assert_refused_and_unchanged(psim, GripperCommand(action="close"), "already holding red-1")
-    assert_refused_and_unchanged(psim, GripperCommand(action="close", queued=True), "holding red-1")
-    psim.command(GripperCommand(action="open", queued=True))
-    psim.command(GripperCommand(action="close", queued=True))  # fine after an open
+    assert psim.status().gripper.holding == "red-1"
+    assert_refused_and_unchanged(psim, Grip(action="close"), "already holding red-1")
+    assert_refused_and_unchanged(psim, Grip(action="close", queued=True), "holding red-1")
+    psim.command(Grip(action="open", queued=True))
+    psim.command(Grip(action="close", queued=True))  # fine after an open
 
 
 def test_a_paused_robot_holds_still_and_has_no_work_until_resumed(sim: Simulation) -> None:
     start = sim.pose()
-    sim.command(PauseCommand(paused=True))
+    sim.command(Pause(paused=True))
     sim.command(append((2.0, 1.8)))
-    sim.command(GripperCommand(action="close", queued=True))
+    sim.command(Grip(action="close", queued=True))
     assert not sim.busy  # queued work waits: under --max-speed sim time stands still
     sim.advance(2.0)
-    state = sim.state("r1")
+    state = sim.status()
     assert state.paused and state.tasks_pending == 2 and state.tasks_done == 0
     assert math.hypot(state.pose.x - start.x, state.pose.y - start.y) < 0.01
-    sim.command(PauseCommand(paused=False))
+    sim.command(Pause(paused=False))
     assert sim.busy
     assert sim.run_until_idle(60.0)
-    state = sim.state("r1")
+    state = sim.status()
     assert not state.paused and state.tasks_done == 2
     assert math.hypot(state.pose.x - 2.0, state.pose.y - 1.8) < 0.05
     assert not state.gripper.open
@@ -195,12 +186,12 @@ def test_a_paused_robot_holds_still_and_has_no_work_until_resumed(sim: Simulatio
 def test_pausing_mid_drive_brakes_and_resuming_goes_on(sim: Simulation) -> None:
     sim.command(append((3.5, 1.6)))
     sim.advance(1.5)
-    sim.command(PauseCommand(paused=True))
+    sim.command(Pause(paused=True))
     sim.advance(1.0)  # time to brake
     held = sim.pose()
     sim.advance(1.0)
     assert math.hypot(sim.pose().x - held.x, sim.pose().y - held.y) < 0.01
     assert not sim.busy
-    sim.command(PauseCommand(paused=False))
+    sim.command(Pause(paused=False))
     assert sim.run_until_idle(60.0)
     assert math.hypot(sim.pose().x - 3.5, sim.pose().y - 1.6) < 0.05

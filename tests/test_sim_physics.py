@@ -8,19 +8,19 @@ import math
 import numpy as np
 import pytest
 
-from protocol.messages import GripperCommand, Point, WaypointsCommand
 from sim.robot import GRASP_OFFSET, HALF_WIDTH, grasp_point
 from sim.simulation import Simulation
+from sim.types import Grip, Point, Waypoints
 from sim.worlds import load
 
 
 def drive(sim: Simulation, *points: tuple[float, float], timeout: float = 60.0) -> list:
     """Queue ``points``, step until idle, return the poses seen at every control period."""
-    sim.command(WaypointsCommand(action="append", points=[Point(x, y) for x, y in points]))
+    sim.command(Waypoints("append", tuple(Point(x, y) for x, y in points)))
     poses = []
     end = sim.t + timeout
     while sim.busy:
-        assert sim.t < end, f"robot still busy after {timeout} s: {sim.state('r1')}"
+        assert sim.t < end, f"robot still busy after {timeout} s: {sim.status()}"
         sim.step()
         poses.append(sim.pose_tuple())
     return poses
@@ -37,7 +37,7 @@ def test_driving_straight_2m_ends_within_5cm_and_takes_real_time() -> None:
     assert sim.t >= 2.0 / 0.5
     steps = np.diff(np.array(poses)[:, :2], axis=0)
     assert np.max(np.hypot(*steps.T)) / 0.025 < 0.5 * 1.1
-    assert sim.state("r1").tasks_done == 1 and sim.state("r1").nav == "idle"
+    assert sim.status().tasks_done == 1 and sim.status().nav == "idle"
 
 
 def test_goal_behind_a_wall_is_reached_without_entering_a_wall() -> None:
@@ -48,7 +48,7 @@ def test_goal_behind_a_wall_is_reached_without_entering_a_wall() -> None:
     clearance = sim.planner.clearance
     # The straight line crosses walls: the goal really is behind them.
     assert clearance.segment(start, goal, 0.02) == 0.0
-    sim.command(WaypointsCommand(action="append", points=[Point(*goal)]))
+    sim.command(Waypoints("append", (Point(*goal),)))
     sim.step()
     planned = sim.navigator.remaining_path()
     assert len(planned) > 2
@@ -71,10 +71,10 @@ def test_pick_a_red_box_carry_it_3m_and_place_it() -> None:
     box = world.places["red-1"]
     pre = (box.x + 1.0, box.y)
     drive(sim, pre, grasp_point(box.x, box.y, *pre))
-    sim.command(GripperCommand(action="close", queued=True))
-    sim.command(GripperCommand(action="lift", queued=True))
+    sim.command(Grip(action="close", queued=True))
+    sim.command(Grip(action="lift", queued=True))
     assert sim.run_until_idle(10.0)
-    state = sim.state("r1")
+    state = sim.status()
     assert state.gripper.holding == "red-1" and state.gripper.raised and not state.gripper.open
     assert sim.object_positions()["red-1"][2] > 0.11 + 0.04  # off the floor
 
@@ -83,8 +83,8 @@ def test_pick_a_red_box_carry_it_3m_and_place_it() -> None:
     target = (x, y + 3.0)
     drive(sim, target)
     lifted_on_arrival = sim.object_positions()["red-1"][2]
-    sim.command(GripperCommand(action="lower", queued=True))
-    sim.command(GripperCommand(action="open", queued=True))
+    sim.command(Grip(action="lower", queued=True))
+    sim.command(Grip(action="open", queued=True))
     assert sim.run_until_idle(10.0)
     assert lifted_on_arrival > 0.15
     x, y, theta = sim.pose_tuple()
@@ -93,7 +93,7 @@ def test_pick_a_red_box_carry_it_3m_and_place_it() -> None:
     bx, by, _ = sim.object_positions()["red-1"]
     assert math.hypot(bx - box.x, by - box.y) > 3.0  # it really was carried
     assert math.hypot(bx - drop[0], by - drop[1]) < 0.10
-    assert sim.state("r1").gripper.holding is None
+    assert sim.status().gripper.holding is None
 
     # Back away; the box stays where it was put.
     drive(sim, (x - 0.6 * math.cos(theta), y - 0.6 * math.sin(theta)))
@@ -105,10 +105,10 @@ def test_pick_a_red_box_carry_it_3m_and_place_it() -> None:
 
 def test_closing_on_air_holds_nothing() -> None:
     sim = Simulation(load("pick-and-place"), seed=0)
-    sim.command(GripperCommand(action="close"))
+    sim.command(Grip(action="close"))
     assert sim.run_until_idle(5.0)
-    assert sim.state("r1").gripper.holding is None
-    assert not sim.state("r1").gripper.open
+    assert sim.status().gripper.holding is None
+    assert not sim.status().gripper.open
 
 
 def test_laser_reads_known_wall_distances_within_noise() -> None:

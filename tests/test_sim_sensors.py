@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import math
 
-from protocol.messages import GripperCommand, Point, WaypointsCommand
 from sim.follower import wrap
 from sim.robot import grasp_point
 from sim.simulation import Simulation
+from sim.types import Grip, Point, Waypoints
 from sim.worlds import load
 
 
@@ -51,16 +51,12 @@ def test_the_held_box_is_not_reported_and_hides_nothing() -> None:
     sim = Simulation(world)
     box = world.places["red-1"]
     pre = (box.x + 1.0, box.y)
-    sim.command(
-        WaypointsCommand(
-            action="append", points=[Point(*pre), Point(*grasp_point(box.x, box.y, *pre))]
-        )
-    )
+    sim.command(Waypoints("append", (Point(*pre), Point(*grasp_point(box.x, box.y, *pre)))))
     assert sim.run_until_idle(30.0)
     assert "red-1" in seen(sim)  # between the open paddles, still in view
     assert "blue-2" in seen(sim)  # seen over red-1 on the floor
-    sim.command(GripperCommand(action="close"))
-    sim.command(GripperCommand(action="lift"))
+    sim.command(Grip(action="close"))
+    sim.command(Grip(action="lift"))
     assert sim.run_until_idle(5.0)
-    assert sim.state("r1").gripper.holding == "red-1"
+    assert sim.status().gripper.holding == "red-1"
     assert set(seen(sim)) == {"blue-2"}  # the camera looks over the box it carries

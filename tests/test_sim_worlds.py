@@ -8,6 +8,7 @@ import mujoco
 import pytest
 
 from protocol.messages import WorldMap, decode, encode
+from services.robot.translate import wire_map
 from sim.errors import SimError
 from sim.geometry import Clearance
 from sim.robot import include_robot
@@ -19,7 +20,7 @@ def test_every_world_compiles_with_the_robot_and_exports_its_map(name: str) -> N
     world = load(name)
     model = world.model()
     assert model.body("chassis").id > 0 and model.actuator("wheel_left").id >= 0
-    m = world.map("r7")
+    m = wire_map("r7", world)
     again = decode(encode(m), WorldMap)  # the map is a valid protocol message
     assert again.robot == "r7" and again.world == name and again.walls
     b = m.bounds
@@ -41,8 +42,7 @@ def test_unknown_world_or_parameter_lists_what_is_valid() -> None:
 
 def test_single_room_hallway_room_and_obstacle_sizes() -> None:
     world = load("single-room")
-    m = world.map()
-    clearance = Clearance(m.walls, m.obstacles)
+    clearance = Clearance(world.walls, world.obstacles)
     start, end = world.places["hallway-start"], world.places["hallway-end"]
     # Hallway: 1.5 m clear, 4-5 m long, ending in the room.
     width = 2 * clearance.at((start.x + end.x) / 2, end.y)
@@ -54,7 +54,7 @@ def test_single_room_hallway_room_and_obstacle_sizes() -> None:
     # Leaving the hallway the left wall is beyond the 2.5 m a side wall is sensed.
     assert ne.y - end.y > 2.5
     # Following the east wall at 0.7 m, the robot passes the obstacle on its left at 0.5-1 m.
-    (ob,) = m.obstacles
+    (ob,) = world.obstacles
     assert 0.3 <= ob.radius <= 0.4
     follow_x = world.places["room-se"].x - 0.7
     gap = follow_x - ob.x - ob.radius
@@ -71,8 +71,7 @@ def test_multi_room_has_rooms_of_different_sizes_and_doorways() -> None:
     }
     small, mid, big = sorted(areas.values())
     assert big > 1.5 * mid and mid > 1.3 * small
-    m = world.map()
-    clearance = Clearance(m.walls, m.obstacles)
+    clearance = Clearance(world.walls, world.obstacles)
     door = p["door-ab"]
     assert 1.1 <= 2 * clearance.at(door.x, door.y) <= 1.3  # a 1.2 m doorway
 

@@ -1,7 +1,8 @@
 """A scenario's script as robot commands, and what the camera sees along it, in-process.
 
 :func:`script_commands` turns a script into the commands the teacher queues (the same
-list goes over Zenoh and into :class:`sim.simulation.Simulation`). :func:`visibility`
+list goes over Zenoh and, translated by :mod:`services.robot.translate`, into
+:class:`sim.simulation.Simulation`). :func:`visibility`
 drives the script in a ``Simulation`` (no bus) and records, at the 10 Hz sensor ticks,
 which boxes the camera reports: what a route designer checks a pick-and-place script
 against (which boxes are in view when, and the moments with two in view).
@@ -22,14 +23,7 @@ if TYPE_CHECKING:
     from sim.simulation import Simulation
 
 from protocol.errors import ApprenticeError
-from protocol.messages import (
-    GripperCommand,
-    PauseCommand,
-    Point,
-    Pose2D,
-    WaitCommand,
-    WaypointsCommand,
-)
+from protocol.messages import GripperCommand, Point, WaitCommand, WaypointsCommand
 from services.demo.scenarios import Goto, Grip, Scenario, Toward, Wait, Where
 
 #: Sensor ticks of the robot service, s (state, detections and scan at each).
@@ -81,15 +75,13 @@ def wait_command(seconds: float) -> WaitCommand:
 
 def scenario_places(scenario: Scenario) -> dict[str, Point]:
     """The named places of the scenario's world (with its parameters) and of its file."""
-    from sim.errors import SimError
+    from services.robot.translate import sim_errors, wire_places
     from sim.worlds import load
 
-    try:
+    with sim_errors():
         world = load(scenario.world, **dict(scenario.world_params))
-    except SimError as exc:
-        raise ApprenticeError(str(exc)) from None
     extra = {name: Point(x=x, y=y) for name, (x, y) in scenario.places.items()}
-    return {**world.places, **extra}
+    return {**wire_places(world), **extra}
 
 
 def camera_noise(scenario: Scenario) -> CameraNoise:
@@ -111,23 +103,26 @@ class View:
 def _scripted(scenario: Scenario, seed: int, places: dict[str, Point]) -> Simulation:
     """A ``Simulation`` of the scenario's world, start and sensors with its whole script
     queued (paused, queued, resumed, as the scripted teacher does)."""
+    from services.robot.translate import sim_command, sim_errors
     from sim.simulation import Simulation
+    from sim.types import Pause, Pose
     from sim.worlds import load
 
-    world = load(scenario.world, **dict(scenario.world_params))
-    if scenario.start is not None:
-        world = dataclasses.replace(world, start=Pose2D(*scenario.start))
-    sim = Simulation(
-        world,
-        seed=seed,
-        cruise=scenario.speed,
-        laser_noise=scenario.sensors.laser_noise,
-        camera_noise=camera_noise(scenario),
-    )
-    sim.command(PauseCommand(paused=True))
-    for command in script_commands(scenario, places):
-        sim.command(command)
-    sim.command(PauseCommand(paused=False))
+    with sim_errors():  # a bad world parameter or a refused command, as the project's error
+        world = load(scenario.world, **dict(scenario.world_params))
+        if scenario.start is not None:
+            world = dataclasses.replace(world, start=Pose(*scenario.start))
+        sim = Simulation(
+            world,
+            seed=seed,
+            cruise=scenario.speed,
+            laser_noise=scenario.sensors.laser_noise,
+            camera_noise=camera_noise(scenario),
+        )
+        sim.command(Pause(paused=True))
+        for command in script_commands(scenario, places):
+            sim.command(sim_command(command))
+        sim.command(Pause(paused=False))
     return sim
 
 
@@ -173,6 +168,7 @@ def dry_run(scenario: Scenario, seed: int = 0, timeout: float = 900.0) -> DryRun
     states: what a route designer checks a new scenario file with before recording it.
     """
     from services.demo.teacher import _Truth
+    from services.robot.translate import state_message
 
     scenario.check()
     places = scenario_places(scenario)
@@ -183,7 +179,7 @@ def dry_run(scenario: Scenario, seed: int = 0, timeout: float = 900.0) -> DryRun
     periods = round(0.05 / 0.025)
     while sim.busy:
         sim.step(periods)
-        state = sim.state("r1")
+        state = state_message(sim, "r1")
         path.append((state.t, state.pose.x, state.pose.y, state.pose.theta))
         truth.feed(state)
         if state.nav == "blocked":

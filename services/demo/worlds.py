@@ -2,16 +2,13 @@
 
 from __future__ import annotations
 
-from protocol.errors import ApprenticeError
 from protocol.messages import Point
 
 
 def places(world: str) -> dict[str, Point]:
     """The named places of ``world`` (from ``sim.worlds``, default parameters)."""
-    from sim.errors import SimError
+    from services.robot.translate import sim_errors, wire_places
     from sim.worlds import load
 
-    try:
-        return dict(load(world).places)
-    except SimError as exc:
-        raise ApprenticeError(str(exc)) from None
+    with sim_errors():
+        return wire_places(load(world))

@@ -12,6 +12,7 @@ from typing import Any
 from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
 from services.logs import add_log_level_argument, setup_logging
 from services.robot.config import RobotConfig
+from services.robot.translate import sim_errors
 from sim.robot import MAX_SPEED
 from sim.sensors import CameraNoise
 from sim.worlds import WORLDS
@@ -142,6 +143,13 @@ def start_pose(text: str) -> tuple[float, float, float]:
 
 def config_from_args(args: argparse.Namespace) -> RobotConfig:
     """The :class:`RobotConfig` of parsed ``apprentice robot`` arguments."""
+    with sim_errors():  # a bad camera noise value, as the project's error
+        camera_noise = CameraNoise(
+            distance_sigma=args.camera_noise,
+            miss=args.camera_miss,
+            dropout=args.camera_dropout,
+            dropout_ticks=args.camera_dropout_ticks,
+        )
     return RobotConfig(
         world=args.world,
         robot=args.robot,
@@ -153,12 +161,7 @@ def config_from_args(args: argparse.Namespace) -> RobotConfig:
         world_params=dict(args.world_param),
         start=args.start,
         laser_noise=args.laser_noise,
-        camera_noise=CameraNoise(
-            distance_sigma=args.camera_noise,
-            miss=args.camera_miss,
-            dropout=args.camera_dropout,
-            dropout_ticks=args.camera_dropout_ticks,
-        ),
+        camera_noise=camera_noise,
     )
 
 

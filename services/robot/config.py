@@ -8,12 +8,17 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from protocol.errors import ApprenticeError
 from protocol.keys import validate_robot
-from protocol.messages import Pose2D
-from sim.errors import SimError
+from services.robot.translate import sim_errors
 from sim.robot import MAX_SPEED
 from sim.sensors import CameraNoise
+from sim.types import Pose
 from sim.worlds import WORLDS, World, load
+
+
+class RobotConfigError(ApprenticeError):
+    """A robot setting that cannot be used; the message says what was expected."""
 
 
 @dataclass(frozen=True)
@@ -49,27 +54,34 @@ class RobotConfig:
     def __post_init__(self) -> None:
         validate_robot(self.robot)
         if self.world not in WORLDS:
-            raise SimError(f"unknown world {self.world!r}: expected one of {', '.join(WORLDS)}")
+            raise RobotConfigError(
+                f"unknown world {self.world!r}: expected one of {', '.join(WORLDS)}"
+            )
         if not 0.0 < self.speed <= 1000.0:
-            raise SimError(f"speed must be in (0, 1000] (a real-time factor), got {self.speed}")
+            raise RobotConfigError(
+                f"speed must be in (0, 1000] (a real-time factor), got {self.speed}"
+            )
         if not 0.0 < self.lead <= 60.0:
-            raise SimError(f"lead must be in (0, 60] sim seconds, got {self.lead}")
+            raise RobotConfigError(f"lead must be in (0, 60] sim seconds, got {self.lead}")
         if self.settle < 0.0 or self.hold_timeout <= 0.0:
-            raise SimError(
+            raise RobotConfigError(
                 f"settle must be >= 0 and hold_timeout > 0 wall seconds, got {self.settle} "
                 f"and {self.hold_timeout}"
             )
         if not 0.0 < self.cruise <= MAX_SPEED:
-            raise SimError(f"cruise must be in (0, {MAX_SPEED}] m/s, got {self.cruise}")
+            raise RobotConfigError(f"cruise must be in (0, {MAX_SPEED}] m/s, got {self.cruise}")
         if not 0.0 <= self.laser_noise <= 0.5:
-            raise SimError(f"laser noise must be in [0, 0.5] m, got {self.laser_noise}")
+            raise RobotConfigError(f"laser noise must be in [0, 0.5] m, got {self.laser_noise}")
         if self.start is not None and not all(math.isfinite(v) for v in self.start):
-            raise SimError(f"start must be three finite numbers x, y, theta, got {self.start}")
+            raise RobotConfigError(
+                f"start must be three finite numbers x, y, theta, got {self.start}"
+            )
         self.build_world()  # an unknown world parameter or a bad value fails here, named
 
     def build_world(self) -> World:
         """The world with ``world_params`` applied and the robot placed at ``start``."""
-        world = load(self.world, **dict(self.world_params))
+        with sim_errors():  # an unknown parameter or a bad value, as the project's error
+            world = load(self.world, **dict(self.world_params))
         if self.start is not None:
-            world = dataclasses.replace(world, start=Pose2D(*self.start))
+            world = dataclasses.replace(world, start=Pose(*self.start))
         return world

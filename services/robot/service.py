@@ -28,10 +28,10 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
-from services.robot import tasks, velocity
+from services.robot import tasks, translate, velocity
 from services.robot.bus import Bus, Request, reply
 from services.robot.config import RobotConfig
-from sim.errors import CommandRejected
+from sim.errors import SimulationError
 from sim.simulation import CONTROL_PERIOD, Simulation
 
 log = logging.getLogger("apprentice.robot")
@@ -151,7 +151,7 @@ def _run_max_speed(sim: Simulation, bus: Bus, config: RobotConfig, stop: threadi
         if not sim.busy:
             last_step = now  # idle time is not time spent waiting for frames
         if not sim.busy and now - last_state > IDLE_STATE_PERIOD:
-            bus.publish(bus.state, sim.state(config.robot))
+            bus.publish(bus.state, translate.state_message(sim, config.robot))
             last_state = now
         bus.wake.wait(0.1)
         bus.wake.clear()
@@ -165,10 +165,11 @@ def _step(sim: Simulation, bus: Bus, robot: str) -> None:
 
 def _publish_tick(sim: Simulation, bus: Bus, robot: str) -> None:
     """State at every 20 Hz tick; on 10 Hz ticks also detections, then scan (same t)."""
-    state = sim.state(robot)
+    state = translate.state_message(sim, robot)
     bus.publish(bus.state, state)
     if sim.ticks % SCAN_EVERY == 0:
-        detections, scan = sim.detections_message(robot), sim.scan_message(robot)
+        detections = translate.detections_message(sim, robot)
+        scan = translate.scan_message(sim, robot)
         bus.publish(bus.detections, detections)
         bus.publish(bus.scan, scan)
         bus.last_tick = [(bus.state, state), (bus.detections, detections), (bus.scan, scan)]
@@ -197,7 +198,7 @@ def _answer(sim: Simulation, bus: Bus, robot: str, budget: float = ANSWER_BUDGET
 def _handle(sim: Simulation, bus: Bus, request: Request, robot: str) -> None:
     if request.command is None:  # the map
         with request.query as query:
-            query.reply(request.key, encode(sim.map(robot)), encoding=JSON)
+            query.reply(request.key, encode(translate.map_message(sim, robot)), encoding=JSON)
         return
     command = request.command
     if not isinstance(command, StopCommand) and request.arrival < bus.stop_barrier:
@@ -217,14 +218,10 @@ def _handle(sim: Simulation, bus: Bus, request: Request, robot: str) -> None:
     try:
         if isinstance(command, StopCommand):
             bus.stop_barrier = max(bus.stop_barrier, request.arrival)
-        answer = sim.command(command)
+        translate.command(sim, command)
+        answer = CommandReply(accepted=True)
         log.debug("accepted %s", _describe(command))
-    except CommandRejected as exc:
-        answer = CommandReply(accepted=False, reason=str(exc), retryable=isinstance(exc, QueueFull))
-        bus.throttle.warn(
-            f"refused/{type(command).__name__}", f"refused {_describe(command)}: {exc}"
-        )
-    except ApprenticeError as exc:  # any other error we raise on purpose: refuse, keep running
+    except (SimulationError, ApprenticeError) as exc:  # raised on purpose: refuse, run on
         answer = CommandReply(accepted=False, reason=str(exc))
         bus.throttle.warn(
             f"refused/{type(command).__name__}", f"refused {_describe(command)}: {exc}"
@@ -235,7 +232,7 @@ def _handle(sim: Simulation, bus: Bus, request: Request, robot: str) -> None:
     reply(request, answer)
 
 
-class QueueFull(CommandRejected):
+class QueueFull(ApprenticeError):
     """A command that would take a task queue past its cap (retryable: it drains)."""
 
 

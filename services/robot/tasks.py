@@ -21,9 +21,10 @@ from typing import Any
 
 from protocol.boxes import box_name, find_box
 from protocol.errors import ApprenticeError
-from protocol.messages import CommandReply, GripperCommand, PutCommand, TakeCommand
+from protocol.messages import CommandReply, GripperCommand, MapObject, PutCommand, TakeCommand
+from services.robot import translate
 from services.robot.bus import Request, reply
-from sim.errors import CommandRejected
+from sim.errors import CommandRejected, SimulationError
 from sim.handling import put_tasks, take_tasks
 from sim.simulation import Simulation
 
@@ -41,8 +42,8 @@ def handle(sim: Simulation, request: Request) -> bool:
     command = request.command
     if isinstance(command, GripperCommand) and command.action == "close" and not command.queued:
         try:
-            sim.command(command)
-        except ApprenticeError as exc:
+            translate.command(sim, command)
+        except (SimulationError, ApprenticeError) as exc:
             reply(request, CommandReply(accepted=False, reason=str(exc)))
             return True
         _closing.setdefault(sim, []).append(request)
@@ -52,7 +53,7 @@ def handle(sim: Simulation, request: Request) -> bool:
     try:
         answer = take(sim, command) if isinstance(command, TakeCommand) else put(sim, command)
         log.info("accepted %s: %s", type(command).__name__, answer.reason)
-    except ApprenticeError as exc:
+    except (SimulationError, ApprenticeError) as exc:
         answer = CommandReply(accepted=False, reason=str(exc))
         log.info("refused %s: %s", type(command).__name__, exc)
     reply(request, answer)
@@ -87,10 +88,15 @@ def _boxes(sim: Simulation) -> dict[str, tuple[float, float]]:
     return {name: (x, y) for name, (x, y, _) in sim.object_positions().items()}
 
 
+def _map_objects(sim: Simulation) -> list[MapObject]:
+    """The world's boxes as the map names them (a box is looked up by its map name)."""
+    return [translate.wire_box(b) for b in sim.world.objects]
+
+
 def take(sim: Simulation, command: TakeCommand) -> CommandReply:
     """Plan and queue a take of ``command.box``; raise CommandRejected saying why not."""
     boxes = _boxes(sim)
-    box = find_box(command.box, sim.world.objects).object_id
+    box = find_box(command.box, _map_objects(sim)).object_id
     name = box_name(box)
     held = sim.gripper.holding
     if held == box:
@@ -98,7 +104,7 @@ def take(sim: Simulation, command: TakeCommand) -> CommandReply:
     if held is not None:
         raise CommandRejected(f"already holding {box_name(held)}: put it down first")
     x, y, _ = sim.pose_tuple()
-    gripper = sim.gripper.state()
+    gripper = sim.gripper.status()
     others = [xy for other, xy in boxes.items() if other != box]
     tasks = take_tasks(
         sim.planner,
@@ -123,7 +129,7 @@ def put(sim: Simulation, command: PutCommand) -> CommandReply:
     target: str | None = None
     beside: Any = None
     if command.beside is not None:
-        target = find_box(command.beside, sim.world.objects).object_id
+        target = find_box(command.beside, _map_objects(sim)).object_id
         if target == held:
             raise CommandRejected(f"{box_name(held)} is the box being carried: name another")
         beside, label = boxes[target], box_name(target)

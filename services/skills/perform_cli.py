@@ -60,10 +60,12 @@ def variation(
     world: str, seed: int, move_boxes: float, move_m: float, move_deg: float
 ) -> list[str]:
     """Robot flags placing the boxes and the start of trial ``seed`` (seeded, reproducible)."""
+    from services.robot.translate import sim_errors
     from sim.worlds import load
 
     rng = random.Random(seed)
-    base = load(world)
+    with sim_errors():  # an unknown world, as the project's error
+        base = load(world)
     args: list[str] = []
     for obj in base.objects:
         radius, angle = move_boxes * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)

@@ -13,9 +13,9 @@ from dataclasses import dataclass, field
 
 import mujoco
 
-from protocol.messages import Bounds, MapObject, Obstacle, Point, Pose2D, Wall, WorldMap
 from sim.errors import SimError
 from sim.robot import GROUP_FLOOR, GROUP_OBJECTS, GROUP_WORLD, include_robot
+from sim.types import Bounds, Box, Obstacle, Point, Pose, Wall
 
 COLORS = {"red": "0.85 0.1 0.1 1", "blue": "0.1 0.25 0.9 1"}
 
@@ -27,8 +27,8 @@ class World:
     name: str
     walls: tuple[Wall, ...]
     obstacles: tuple[Obstacle, ...] = ()
-    objects: tuple[MapObject, ...] = ()
-    start: Pose2D = field(default_factory=lambda: Pose2D(0.0, 0.0, 0.0))
+    objects: tuple[Box, ...] = ()
+    start: Pose = field(default_factory=lambda: Pose(0.0, 0.0, 0.0))
     places: dict[str, Point] = field(default_factory=dict)
     wall_height: float = 0.6
     box_mass: float = 0.3
@@ -47,18 +47,6 @@ class World:
             xs += [ob.x - ob.radius, ob.x + ob.radius]
             ys += [ob.y - ob.radius, ob.y + ob.radius]
         return Bounds(min(xs), min(ys), max(xs), max(ys))
-
-    def map(self, robot_id: str = "r1", objects: Iterable[MapObject] | None = None) -> WorldMap:
-        """The world map as the protocol message (``objects`` overrides the boxes' positions)."""
-        return WorldMap(
-            robot=robot_id,
-            world=self.name,
-            bounds=self.bounds,
-            start=self.start,
-            walls=list(self.walls),
-            obstacles=list(self.obstacles),
-            objects=list(self.objects if objects is None else objects),
-        )
 
     def mjcf(self) -> str:
         """The world's MJCF with the robot included, as one self-contained string."""
@@ -200,9 +188,9 @@ def rect_room(
     return walls
 
 
-def box(object_id: str, x: float, y: float, size: float) -> MapObject:
+def box(object_id: str, x: float, y: float, size: float) -> Box:
     """A colored box; its color is the part of the id before the dash (``red-1`` is red)."""
     color = object_id.split("-", 1)[0]
     if color not in COLORS:
         raise SimError(f"box id {object_id!r}: expected '<color>-<n>' with color in {list(COLORS)}")
-    return MapObject(object_id=object_id, color=color, x=x, y=y, size=size)
+    return Box(object_id=object_id, color=color, x=x, y=y, size=size)

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import math
 
-from protocol.messages import Point, Pose2D
 from sim.errors import SimError
+from sim.types import Point, Pose
 from sim.worlds.base import World, rect_room, wall_with_gaps
 
 
@@ -80,5 +80,5 @@ def build(
         "c-nw": Point(t / 2, c_y0 + c_depth - t / 2),
         "c-ne": Point(c_width - t / 2, c_y0 + c_depth - t / 2),
     }
-    start = Pose2D(mid_corridor, c_y0 + c_depth - 0.8, -math.pi / 2)
+    start = Pose(mid_corridor, c_y0 + c_depth - 0.8, -math.pi / 2)
     return World(name="multi-room", walls=tuple(walls), start=start, places=places)

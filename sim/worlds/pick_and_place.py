@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import math
 
-from protocol.messages import Point, Pose2D
 from sim.errors import SimError
+from sim.types import Point, Pose
 from sim.worlds.base import World, box, rect_room
 
 Position = tuple[float, float]
@@ -61,6 +61,6 @@ def build(
         name="pick-and-place",
         walls=tuple(rect_room(0.0, 0.0, width, depth, thickness=thickness)),
         objects=objects,
-        start=Pose2D(*start),
+        start=Pose(*start),
         places=places,
     )

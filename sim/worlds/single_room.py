@@ -11,8 +11,8 @@ All lengths are centre lines of walls; clear widths are ``thickness`` less.
 
 from __future__ import annotations
 
-from protocol.messages import Obstacle, Point, Pose2D
 from sim.errors import SimError
+from sim.types import Obstacle, Point, Pose
 from sim.worlds.base import World, rect_room, wall_with_gaps
 
 
@@ -66,6 +66,6 @@ def build(
         name="single-room",
         walls=tuple(walls),
         obstacles=(Obstacle(ox, oy, obstacle_radius),),
-        start=Pose2D(0.7, mid, 0.0),
+        start=Pose(0.7, mid, 0.0),
         places=places,
     )
