@@ -14,6 +14,8 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 
+import numpy as np
+
 from protocol import messages as wire
 from protocol.errors import ApprenticeError
 from sim import types as st
@@ -192,8 +194,6 @@ def wire_scan(robot: str, s: st.LaserScan) -> wire.Scan:
 
 def sim_scan(m: wire.Scan) -> st.LaserScan:
     """A :class:`~protocol.messages.Scan` as a laser scan."""
-    import numpy as np
-
     ranges = np.asarray(m.ranges, dtype=np.float64)
     return st.LaserScan(m.t, m.angle_min, m.angle_increment, m.range_max, ranges)
 
