@@ -31,7 +31,6 @@ from protocol.session import JSON
 from services.robot import tasks, translate, velocity
 from services.robot.bus import Bus, Request, reply
 from services.robot.config import RobotConfig
-from sim.errors import SimulationError
 from sim.simulation import CONTROL_PERIOD, Simulation
 
 log = logging.getLogger("apprentice.robot")
@@ -221,7 +220,7 @@ def _handle(sim: Simulation, bus: Bus, request: Request, robot: str) -> None:
         translate.command(sim, command)
         answer = CommandReply(accepted=True)
         log.debug("accepted %s", _describe(command))
-    except (SimulationError, ApprenticeError) as exc:  # raised on purpose: refuse, run on
+    except translate.REFUSALS as exc:
         answer = CommandReply(accepted=False, reason=str(exc))
         bus.throttle.warn(
             f"refused/{type(command).__name__}", f"refused {_describe(command)}: {exc}"

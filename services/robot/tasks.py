@@ -20,11 +20,10 @@ import weakref
 from typing import Any
 
 from protocol.boxes import box_name, find_box
-from protocol.errors import ApprenticeError
 from protocol.messages import CommandReply, GripperCommand, MapObject, PutCommand, TakeCommand
 from services.robot import translate
 from services.robot.bus import Request, reply
-from sim.errors import CommandRejected, SimulationError
+from sim.errors import CommandRejected
 from sim.handling import put_tasks, take_tasks
 from sim.simulation import Simulation
 
@@ -43,7 +42,7 @@ def handle(sim: Simulation, request: Request) -> bool:
     if isinstance(command, GripperCommand) and command.action == "close" and not command.queued:
         try:
             translate.command(sim, command)
-        except (SimulationError, ApprenticeError) as exc:
+        except translate.REFUSALS as exc:
             reply(request, CommandReply(accepted=False, reason=str(exc)))
             return True
         _closing.setdefault(sim, []).append(request)
@@ -53,7 +52,7 @@ def handle(sim: Simulation, request: Request) -> bool:
     try:
         answer = take(sim, command) if isinstance(command, TakeCommand) else put(sim, command)
         log.info("accepted %s: %s", type(command).__name__, answer.reason)
-    except (SimulationError, ApprenticeError) as exc:
+    except translate.REFUSALS as exc:
         answer = CommandReply(accepted=False, reason=str(exc))
         log.info("refused %s: %s", type(command).__name__, exc)
     reply(request, answer)

@@ -34,6 +34,11 @@ WireCommand = (
 )
 
 
+#: The errors raised on purpose, by the simulation or the rest of Apprentice: a command
+#: that raises one is refused with its message, and the robot runs on.
+REFUSALS: tuple[type[Exception], ...] = (SimulationError, ApprenticeError)
+
+
 class SimulationRefused(ApprenticeError):
     """The simulation refused a world, a parameter or a command: its error, as the project's."""
 
