@@ -17,6 +17,8 @@ from typing import Literal, NamedTuple
 import numpy as np
 import numpy.typing as npt
 
+#: A point as the planner and the follower pass it around.
+XY = tuple[float, float]
 NavMode = Literal["idle", "driving", "blocked"]
 WaypointAction = Literal["append", "replace", "clear"]
 GripperAction = Literal["open", "close", "lift", "lower"]
@@ -115,7 +117,11 @@ class JobProgress:
 
 @dataclass(frozen=True, slots=True)
 class RobotStatus:
-    """Everything the robot reports about itself at sim time ``t``."""
+    """Everything the robot reports about itself at sim time ``t``.
+
+    ``waypoints`` and ``path`` are the ``(x, y)`` tuples the navigator keeps: copying up
+    to 200 of them into :class:`Point` for every state would cost more than the rest.
+    """
 
     t: float
     pose: Pose
@@ -123,8 +129,8 @@ class RobotStatus:
     omega: float
     gripper: GripperStatus
     nav: NavMode
-    waypoints: list[Point]
-    path: list[Point]
+    waypoints: list[XY]
+    path: list[XY]
     tasks_done: int
     tasks_pending: int
     paused: bool
