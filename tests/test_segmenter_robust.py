@@ -426,6 +426,56 @@ def test_an_excursion_that_returns_within_the_tolerance_gives_no_boundary(
     assert result.boundaries == [], [(b.t, b.features) for b in result.boundaries]
 
 
+def test_a_situation_held_two_windows_inside_the_tolerance_is_a_segment_of_its_own() -> None:
+    """A short corridor driven fast: both walls close in at 30 s, hold 2.5 s (less than
+    the tolerance, more than two windows), then one is lost and the other opens out. The
+    entry and the exit are two boundaries, not one between them."""
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        a: list[float | None] = list(noisy(0.78, 600, 0.004, rng))
+        b: list[float | None] = list(noisy(0.62, 600, 0.004, rng))
+        for k in range(300, 325):
+            a[k] = 0.22 + rng.normal(0.0, 0.004)
+            b[k] = 0.22 + rng.normal(0.0, 0.004)
+        a[325:] = [None] * 275  # the left wall lost
+        b[325:] = list(noisy(0.62, 275, 0.004, rng))  # the right one back at its distance
+        result = run({"a": a, "b": b})
+        times = [round(bd.t, 1) for bd in result.boundaries]
+        assert len(times) == 2, (seed, times)
+        assert times[0] == pytest.approx(30.0, abs=0.5) and times[1] == pytest.approx(32.5, abs=0.5)
+
+
+def test_a_stretch_too_few_features_see_is_no_segment_of_its_own() -> None:
+    """Out of a corridor and round a corner: one wall lost at 30 s, the other opens out;
+    2.5 s later the first comes back at another distance and the second is lost. Only
+    one feature held data in between: that was the way from one situation to the next,
+    one boundary."""
+    rng = np.random.default_rng(0)
+    a: list[float | None] = list(noisy(0.22, 600, 0.004, rng))
+    b: list[float | None] = list(noisy(0.22, 600, 0.004, rng))
+    a[300:325] = [None] * 25
+    b[300:325] = list(noisy(0.62, 25, 0.004, rng))
+    a[325:] = list(noisy(0.3, 275, 0.004, rng))
+    b[325:] = [None] * 275
+    (boundary,) = run({"a": a, "b": b}).boundaries
+    assert 29.5 <= boundary.t <= 33.0
+
+
+def test_a_ramp_between_two_steps_is_no_segment_of_its_own() -> None:
+    """Both features step up at 30 s, ramp down for 2.6 s (no candidate: a ramp gives
+    ``D = 0``) and step up again: the features never held a level in between, so the
+    cluster stays one event."""
+    rng = np.random.default_rng(0)
+    a, b = noisy(0.3, 600, 0.004, rng), noisy(0.35, 600, 0.004, rng)
+    for x in (a, b):
+        x[300:] += 0.3
+        x[302:328] -= np.linspace(0.0, 0.4, 26)
+        x[328:] -= 0.4
+        x[328:] += 0.3
+    result = run({"a": a, "b": b})
+    assert len(result.boundaries) == 1, [(bd.t, bd.features) for bd in result.boundaries]
+
+
 @pytest.mark.xfail(
     strict=True,
     reason="evidence.py reads a cluster's level 'after' over [c0.t + tolerance, + lookahead]; "

@@ -31,6 +31,20 @@ A boundary's time is the mean of its changed features' moments; its score is
 ``changed / max(n, changed) * (1 - spread / T)`` like the paper's. It takes the changed
 features' candidates in the cluster and every other candidate up to its last moment plus
 ``2 L`` (a later change of another feature inside the tolerance keeps its own cluster).
+Two events inside one tolerance (a short corridor driven fast: its entry and its exit)
+are told apart by the situation between them. The cluster's *events* are its candidates
+that are no side lobe of a bigger one of their feature within a window. Where two
+consecutive events leave a quiet stretch of at least two windows (their line fits do not
+overlap), read from ``L`` after the first to ``L`` before the second, the cluster is cut
+there if: a quorum of features changed from before ``c0`` to the quiet stretch (no
+feature alone), each of them held a level (within ``min_change``; a ramp is a way from
+one situation to the next) both before ``c0`` and over the quiet stretch, a quorum of
+the monitored features held valid data throughout it (a stretch too few features see is
+no situation of its own), and a quorum changed again from the quiet stretch to after the
+tolerance. The first part is then the boundary, with its levels read in the quiet
+stretch, and takes only its own candidates; the rest stays pending as a cluster of its
+own. So the shortest segment told apart is two windows, not the tolerance.
+
 A cluster is decided once frames reach ``c0.t + T + 2 L`` (filled values are final half a
 window back, where a dropout might still be bridged): a boundary is published at most
 ``T`` plus one window after its time.
@@ -41,6 +55,7 @@ from __future__ import annotations
 from bisect import bisect_left, bisect_right
 from collections import deque
 from collections.abc import Sequence
+from itertools import pairwise
 
 from services.segmenter.fusion import (
     BoundaryPoint,
@@ -116,20 +131,28 @@ class EvidenceFuser:
             before = self.level(feature, t0, t0 + 1e-9)
         return before
 
-    def net_change(self, feature: str, t0: float) -> float:
-        """How far ``feature`` moved across a cluster opened at ``t0`` (0 if unknown)."""
-        before = self._before(feature, t0)
+    def _after_stretch(self, t0: float) -> tuple[float, float]:
+        """Where a cluster opened at ``t0`` reads its features' levels after it."""
         end = t0 + self._tolerance
-        after = self.level(feature, end + 1e-9, end + self.lookahead)
-        if before is None or after is None:
-            return 0.0
-        return abs(after - before)
+        return end + 1e-9, end + self.lookahead
 
-    def settled(self, feature: str, a: float, b: float) -> bool:
+    def net_change(
+        self, feature: str, t0: float, after: tuple[float, float] | None = None
+    ) -> float:
+        """How far ``feature`` moved across a cluster opened at ``t0`` (0 if unknown):
+        from its level before ``t0`` to its level over ``after`` (default: after the
+        cluster's tolerance)."""
+        before = self._before(feature, t0)
+        level = self.level(feature, *(after or self._after_stretch(t0)))
+        if before is None or level is None:
+            return 0.0
+        return abs(level - before)
+
+    def settled(self, feature: str, a: float, b: float, *, level: bool = False) -> bool:
         """Whether ``feature`` follows a straight line within ``min_change`` over ``[a, b]``.
 
         A level or a steady ramp is settled; an excursion (an obstacle sweeping past, a
-        corner's bump) is not.
+        corner's bump) is not. With ``level``, only a level is (the line is flat).
         """
         times = self._times
         lo = bisect_left(times, a)
@@ -141,7 +164,11 @@ class EvidenceFuser:
         xs = [values[k] for k in range(lo, hi)]
         k_mean = (n - 1) / 2.0
         mean = sum(xs) / n
-        slope = sum((k - k_mean) * (x - mean) for k, x in enumerate(xs)) / (n * (n * n - 1) / 12.0)
+        slope = 0.0
+        if not level:
+            slope = sum((k - k_mean) * (x - mean) for k, x in enumerate(xs)) / (
+                n * (n * n - 1) / 12.0
+            )
         return all(
             abs(x - mean - slope * (k - k_mean)) <= self._min_change for k, x in enumerate(xs)
         )
@@ -163,13 +190,12 @@ class EvidenceFuser:
                 least = d
         return 0.0 if least == float("inf") else least
 
-    def _steady_valid(self, feature: str, t0: float) -> bool:
-        """Whether ``feature`` held valid data both before ``t0`` and after the cluster: it
+    def _steady_valid(self, feature: str, t0: float, after: tuple[float, float]) -> bool:
+        """Whether ``feature`` held valid data both before ``t0`` and over ``after``: it
         could have shown a lasting change there, and did not."""
         f = self._index[feature]
-        end = t0 + self._tolerance
         return self._validity.valid_in(f, t0 - self.lookahead, t0 - 1e-9) and (
-            self._validity.valid_in(f, end + 1e-9, end + self.lookahead)
+            self._validity.valid_in(f, *after)
         )
 
     def _alone_ok(self, feature: str, t0: float, since: float, edge: CandidatePoint | None) -> bool:
@@ -226,18 +252,25 @@ class EvidenceFuser:
                 if cand.t > end:
                     break
                 cluster.append(cand)
-            boundary = self._judge(c0.t, cluster)
+            first = self._first_of_two(c0.t, cluster)
+            boundary = first[0] if first is not None else self._judge(c0.t, cluster)
             if boundary is None:
                 pending.popleft()
                 continue
+            if first is not None:
+                # Two events inside one tolerance: the first takes its own candidates only.
+                boundary, head = first
+                taken = {id(c) for c in head}
+            else:
+                # The boundary takes its changed features' candidates within the tolerance
+                # (a feature's own flicker after its change) and everything up to its last
+                # moment plus the detector's reach; a later change of another feature
+                # inside the tolerance is left for its own cluster.
+                last = max(c.t for c in boundary.candidates if c.feature in boundary.features)
+                reach = last + self.lookahead + self.settle
+                taken = {id(c) for c in cluster if c.feature in boundary.features or c.t <= reach}
+            self._count += 1
             out.append(boundary)
-            # The boundary takes its changed features' candidates within the tolerance (a
-            # feature's own flicker after its change) and everything up to its last
-            # moment plus the detector's reach; a later change of another feature inside
-            # the tolerance is left for its own cluster.
-            last = max(c.t for c in boundary.candidates if c.feature in boundary.features)
-            reach = last + self.lookahead + self.settle
-            taken = {id(c) for c in cluster if c.feature in boundary.features or c.t <= reach}
             consumed = tuple(c for c in cluster if id(c) in taken)
             out[-1] = BoundaryPoint(
                 index=boundary.index,
@@ -252,23 +285,108 @@ class EvidenceFuser:
             pending.extend(remaining)
             self._remember(boundary.t)
 
-    def _judge(self, t0: float, cluster: list[CandidatePoint]) -> BoundaryPoint | None:
-        """The boundary the cluster opened at ``t0`` makes, or None (see the module docstring)."""
+    def _changed(
+        self, t0: float, cluster: Sequence[CandidatePoint], after: tuple[float, float]
+    ) -> set[str]:
+        """The cluster's features that moved from before ``t0`` to their level over
+        ``after``, and to somewhere else than the level the current segment began with
+        (the return from an excursion is no change)."""
         moved: dict[str, float] = {}
         for cand in cluster:
             if cand.feature not in moved:
-                moved[cand.feature] = self.net_change(cand.feature, t0)
-        # Changed: moved across the cluster, and to somewhere else than the level the
-        # current segment began with (the return from an excursion is no change).
-        changed = {
+                moved[cand.feature] = self.net_change(cand.feature, t0, after)
+        return {
             f
             for f, m in moved.items()
-            if m >= self._min_change and self._away_from_start(f, t0) >= self._min_change
+            if m >= self._min_change and self._away_from_start(f, after) >= self._min_change
         }
+
+    def _first_of_two(
+        self, t0: float, cluster: list[CandidatePoint]
+    ) -> tuple[BoundaryPoint, list[CandidatePoint]] | None:
+        """The first of two events the cluster opened at ``t0`` holds, with its
+        candidates, or None (the rule is the module docstring's).
+
+        The tolerance lets features that see one event at different times agree; a
+        situation lasting less than the tolerance (a short corridor driven fast) would
+        otherwise merge its entry and exit into one boundary.
+        """
+        window = self.lookahead + self.settle
+        # Where the events are: a candidate with a bigger one of its feature within a
+        # window is a side lobe of that one (the line fits reach a step a window early).
+        events = [
+            c.t
+            for c in cluster
+            if not any(
+                o.feature == c.feature and o.cost > c.cost and abs(o.t - c.t) <= window
+                for o in cluster
+            )
+        ]
+        for a, b in pairwise(events):
+            if b - a < 2.0 * window:
+                continue
+            quiet = (a + self.lookahead, b - self.lookahead)
+            head = [c for c in cluster if c.t <= a]
+            tail = [c for c in cluster if c.t > a]
+            first = self._judge(t0, head, quiet)
+            if first is None or not self._seen_steady(first.features, t0, quiet):
+                continue
+            then = self._changed_since(tail, quiet, self._after_stretch(t0))
+            if len(then) >= max(2, first.quorum) or (self._n_features == 1 and then):
+                return first, head
+        return None
+
+    def _seen_steady(self, features: Sequence[str], t0: float, quiet: tuple[float, float]) -> bool:
+        """Whether the situation before ``t0`` and the one in ``quiet`` were each seen
+        steady: every changed feature held a level over both (a ramp is a way from one
+        situation to the next, not one), and a quorum of the monitored features valid
+        in the quiet one (a stretch too few features see is no situation of its own)."""
+        before = (t0 - self.lookahead, t0 - 1e-9)
+        if not all(
+            self.settled(f, *before, level=True) and self.settled(f, *quiet, level=True)
+            for f in features
+        ):
+            return False
+        valid = sum(1 for k in self._index.values() if self._validity.valid_throughout(k, *quiet))
+        return valid >= quorum_for(self._n_features, self._n_features, self._min_agree)
+
+    def _changed_since(
+        self,
+        cluster: Sequence[CandidatePoint],
+        before: tuple[float, float],
+        after: tuple[float, float],
+    ) -> set[str]:
+        """The cluster's features whose level over ``after`` differs by at least
+        ``min_change`` from their level over ``before``."""
+        changed: set[str] = set()
+        for cand in cluster:
+            f = cand.feature
+            if f in changed:
+                continue
+            a = self.level(f, *before)
+            b = self.level(f, *after)
+            if a is not None and b is not None and abs(b - a) >= self._min_change:
+                changed.add(f)
+        return changed
+
+    def _judge(
+        self,
+        t0: float,
+        cluster: Sequence[CandidatePoint],
+        after: tuple[float, float] | None = None,
+    ) -> BoundaryPoint | None:
+        """The boundary the cluster opened at ``t0`` makes, or None (see the module docstring).
+
+        ``after``: where the levels after the cluster are read (default: past its
+        tolerance); a cluster cut at a quiet stretch reads them there, and then only
+        features agreeing in a quorum make its boundary.
+        """
+        stretch = after or self._after_stretch(t0)
+        changed = self._changed(t0, cluster, stretch)
         if cluster[0].feature not in changed:
             return None  # c0's own feature changed nothing: its cluster is no event of c0's
         n_valid = len(changed) + sum(
-            1 for f in self._index if f not in changed and self._steady_valid(f, t0)
+            1 for f in self._index if f not in changed and self._steady_valid(f, t0, stretch)
         )
         quorum = quorum_for(n_valid, self._n_features, self._min_agree)
         # Each changed feature's moment: its biggest jump in the cluster, edge or not (a
@@ -283,14 +401,14 @@ class EvidenceFuser:
         # whatever the quorum; two or more need the quorum.
         agreed = len(changed) >= quorum and (len(changed) > 1 or self._n_features == 1)
         edges = {c.feature: c for c in cluster if c.kind != "peak"}  # each one's last edge
-        if not agreed and not any(
-            self._alone_ok(f, t0, moment[f].t, edges.get(f)) for f in changed
+        if not agreed and (
+            after is not None
+            or not any(self._alone_ok(f, t0, moment[f].t, edges.get(f)) for f in changed)
         ):
             return None
-        self._count += 1
         agreeing = sorted(moment.values(), key=lambda c: (c.t, c.feature))
         return make_boundary(
-            self._count, agreeing, n_valid, min(quorum, len(changed)), self._tolerance
+            self._count + 1, agreeing, n_valid, min(quorum, len(changed)), self._tolerance
         )
 
     def _start_level(self, feature: str) -> float | None:
@@ -301,14 +419,14 @@ class EvidenceFuser:
             reference = self.level(feature, start, start + self.lookahead)
         return reference
 
-    def _away_from_start(self, feature: str, t0: float) -> float:
-        """How far ``feature``'s level after a cluster opened at ``t0`` is from its start."""
-        end = t0 + self._tolerance
-        after = self.level(feature, end + 1e-9, end + self.lookahead)
+    def _away_from_start(self, feature: str, after: tuple[float, float]) -> float:
+        """How far ``feature``'s level over ``after`` is from its level at the start of
+        the current segment."""
+        level = self.level(feature, *after)
         start = self._start_level(feature)
-        if after is None or start is None:
+        if level is None or start is None:
             return 0.0
-        return abs(after - start)
+        return abs(level - start)
 
     def _remember(self, t: float) -> None:
         """Each feature's level and validity as the segment that begins at ``t`` finds it."""
