@@ -426,6 +426,20 @@ def test_an_excursion_that_returns_within_the_tolerance_gives_no_boundary(
     assert result.boundaries == [], [(b.t, b.features) for b in result.boundaries]
 
 
+def test_a_feature_that_came_and_went_within_a_boundarys_cluster_keeps_its_reference() -> None:
+    """A box put down (the gripper's feature lost from close by) comes into view at 30 s
+    and is lost again 3 s later as the robot backs away and turns: inside the boundary's
+    cluster it came and went, so it changed nothing and its loss is no boundary."""
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        held: list[float | None] = list(noisy(0.05, 600, 0.004, rng))
+        held[300:] = [None] * 300
+        seen: list[float | None] = [None] * 600
+        seen[300:331] = list(0.1 + np.linspace(0.0, 0.12, 31) + rng.normal(0.0, 0.004, 31))
+        result = run({"held": held, "seen": seen})
+        assert [round(b.t, 1) for b in result.boundaries] == [30.0], seed
+
+
 def test_a_situation_held_two_windows_inside_the_tolerance_is_a_segment_of_its_own() -> None:
     """A short corridor driven fast: both walls close in at 30 s, hold 2.5 s (less than
     the tolerance, more than two windows), then one is lost and the other opens out. The

@@ -9,10 +9,12 @@ filled values there (null reads as 1, the far end). The cluster is judged by wha
 
 - a feature of the cluster *changed* if its level over ``L`` after ``c0.t + T`` differs by
   at least ``min_change`` both from its level over ``L`` before ``c0.t`` and from its
-  level when the current segment began (just after the last boundary, or at the start):
-  an excursion that returns (an obstacle passed, a box lost from view for a moment, the
-  return from one) changed nothing. If ``c0``'s own feature did not change, ``c0`` is
-  dropped and the next candidate opens a cluster;
+  level when the current segment began (just after the last boundary, or at the start;
+  a feature that had candidates in that boundary's cluster but did not change there, one
+  that came and went across it, keeps the level it had before): an excursion that
+  returns (an obstacle passed, a box lost from view for a moment, the return from one,
+  a box put down seen for a moment while backing away) changed nothing. If ``c0``'s own
+  feature did not change, ``c0`` is dropped and the next candidate opens a cluster;
 - each changed feature's *moment* is its biggest jump in the cluster;
 - the *quorum* is the paper's, counting the features that could have voted:
   ``max(1, min(min_agree, n))`` with ``n`` the changed features plus those valid both
@@ -283,7 +285,10 @@ class EvidenceFuser:
             remaining = [c for c in pending if id(c) not in taken]
             pending.clear()  # in place: the segmenter appends to this very deque
             pending.extend(remaining)
-            self._remember(boundary.t)
+            # A feature that moved inside the cluster and came back (an excursion across
+            # it) keeps the level its segment began with: it did not change here.
+            returned = {c.feature for c in cluster} - set(boundary.features)
+            self._remember(boundary.t, returned)
 
     def _changed(
         self, t0: float, cluster: Sequence[CandidatePoint], after: tuple[float, float]
@@ -428,9 +433,12 @@ class EvidenceFuser:
             return 0.0
         return abs(level - start)
 
-    def _remember(self, t: float) -> None:
-        """Each feature's level and validity as the segment that begins at ``t`` finds it."""
+    def _remember(self, t: float, keep: set[str]) -> None:
+        """Each feature's level and validity as the segment that begins at ``t`` finds it,
+        but for those in ``keep``, which hold on to theirs."""
         for f, k in self._index.items():
+            if f in keep:
+                continue
             level = self.level(f, t, t + self.lookahead)
             if level is not None:
                 self._reference[f] = level
