@@ -197,12 +197,6 @@ def test_idle_with_camera_misses_and_short_dropouts_gives_no_boundary(tmp_path: 
         assert robust == [], f"{camera}: {robust} (paper: {len(boundaries(rec, 'paper'))})"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="two boxes lost for about a second each, 3 s apart: evidence.py reads the first "
-    "cluster's level 'after' inside the second dropout and makes a boundary (test_segmenter_"
-    "robust.py::test_two_excursions_a_few_seconds_apart_give_no_boundary)",
-)
 def test_idle_with_camera_dropouts_longer_than_half_a_window_gives_no_boundary(
     tmp_path: Path,
 ) -> None:

@@ -490,12 +490,6 @@ def test_a_ramp_between_two_steps_is_no_segment_of_its_own() -> None:
     assert len(result.boundaries) == 1, [(bd.t, bd.features) for bd in result.boundaries]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="evidence.py reads a cluster's level 'after' over [c0.t + tolerance, + lookahead]; "
-    "when a second excursion starts there, the first reads as a lasting change (and the "
-    "second's start as one more): boundaries where nothing lasted",
-)
 @pytest.mark.parametrize("n_features", [1, 2])
 @pytest.mark.parametrize("kind", ["pulse", "gap"])
 @pytest.mark.parametrize("second", [33.0, 34.0])

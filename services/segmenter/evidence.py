@@ -13,8 +13,11 @@ filled values there (null reads as 1, the far end). The cluster is judged by wha
   a feature that had candidates in that boundary's cluster but did not change there, one
   that came and went across it, keeps the level it had before): an excursion that
   returns (an obstacle passed, a box lost from view for a moment, the return from one,
-  a box put down seen for a moment while backing away) changed nothing. If ``c0``'s own
-  feature did not change, ``c0`` is dropped and the next candidate opens a cluster;
+  a box put down seen for a moment while backing away) changed nothing. Nor did ``c0``'s
+  feature if it was back within ``min_change`` of its level before ``c0`` over a quiet
+  stretch of the cluster (below: a second excursion may be under way when the levels
+  after the tolerance are read). If ``c0``'s own feature did not change, ``c0`` is
+  dropped and the next candidate opens a cluster;
 - each changed feature's *moment* is its biggest jump in the cluster;
 - the *quorum* is the paper's, counting the features that could have voted:
   ``max(1, min(min_agree, n))`` with ``n`` the changed features plus those valid both
@@ -35,9 +38,9 @@ features' candidates in the cluster and every other candidate up to its last mom
 ``2 L`` (a later change of another feature inside the tolerance keeps its own cluster).
 Two events inside one tolerance (a short corridor driven fast: its entry and its exit)
 are told apart by the situation between them. The cluster's *events* are its candidates
-that are no side lobe of a bigger one of their feature within a window. Where two
-consecutive events leave a quiet stretch of at least two windows (their line fits do not
-overlap), read from ``L`` after the first to ``L`` before the second, the cluster is cut
+that are no side lobe of a bigger one of their feature less than a window away. Where
+two consecutive events leave a *quiet stretch* of at least two windows (their line fits
+do not overlap), read from ``L`` after the first to ``L`` before the second, the cluster is cut
 there if: a quorum of features changed from before ``c0`` to the quiet stretch (no
 feature alone), each of them held a level (within ``min_change``; a ramp is a way from
 one situation to the next) both before ``c0`` and over the quiet stretch, a quorum of
@@ -254,6 +257,9 @@ class EvidenceFuser:
                 if cand.t > end:
                     break
                 cluster.append(cand)
+            if self._undone(c0, cluster):
+                pending.popleft()
+                continue
             first = self._first_of_two(c0.t, cluster)
             boundary = first[0] if first is not None else self._judge(c0.t, cluster)
             if boundary is None:
@@ -306,6 +312,39 @@ class EvidenceFuser:
             if m >= self._min_change and self._away_from_start(f, after) >= self._min_change
         }
 
+    def _quiet_stretches(self, cluster: Sequence[CandidatePoint]) -> list[tuple[float, float]]:
+        """The stretches between the cluster's events that are quiet for two windows,
+        each read from ``L`` after one event to ``L`` before the next."""
+        window = self.lookahead + self.settle
+        # Where the events are: a candidate with a bigger one of its feature within a
+        # window is a side lobe of that one (the line fits reach a step a window early).
+        events = [
+            c.t
+            for c in cluster
+            if not any(
+                o.feature == c.feature and o.cost > c.cost and abs(o.t - c.t) < window
+                for o in cluster
+            )
+        ]
+        return [
+            (a + self.lookahead, b - self.lookahead)
+            for a, b in pairwise(events)
+            if b - a >= 2.0 * window
+        ]
+
+    def _undone(self, c0: CandidatePoint, cluster: Sequence[CandidatePoint]) -> bool:
+        """Whether ``c0``'s feature was back at its level before ``c0`` over a quiet
+        stretch of the cluster: its change did not last (an excursion, however the
+        levels after the tolerance read)."""
+        before = self._before(c0.feature, c0.t)
+        if before is None:
+            return False
+        for quiet in self._quiet_stretches(cluster):
+            level = self.level(c0.feature, *quiet)
+            if level is not None and abs(level - before) < self._min_change:
+                return True
+        return False
+
     def _first_of_two(
         self, t0: float, cluster: list[CandidatePoint]
     ) -> tuple[BoundaryPoint, list[CandidatePoint]] | None:
@@ -316,23 +355,9 @@ class EvidenceFuser:
         situation lasting less than the tolerance (a short corridor driven fast) would
         otherwise merge its entry and exit into one boundary.
         """
-        window = self.lookahead + self.settle
-        # Where the events are: a candidate with a bigger one of its feature within a
-        # window is a side lobe of that one (the line fits reach a step a window early).
-        events = [
-            c.t
-            for c in cluster
-            if not any(
-                o.feature == c.feature and o.cost > c.cost and abs(o.t - c.t) <= window
-                for o in cluster
-            )
-        ]
-        for a, b in pairwise(events):
-            if b - a < 2.0 * window:
-                continue
-            quiet = (a + self.lookahead, b - self.lookahead)
-            head = [c for c in cluster if c.t <= a]
-            tail = [c for c in cluster if c.t > a]
+        for quiet in self._quiet_stretches(cluster):
+            head = [c for c in cluster if c.t < quiet[0]]
+            tail = [c for c in cluster if c.t > quiet[0]]
             first = self._judge(t0, head, quiet)
             if first is None or not self._seen_steady(first.features, t0, quiet):
                 continue
