@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import msgspec
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from protocol.messages import FeatureFrame, FeatureSpec, SegmenterParams
@@ -85,8 +85,23 @@ def demonstrations(
     return specs, frames, params, steady
 
 
+#: Found by hypothesis: a validity edge inside the first window (here an appear at the
+#: second frame) never gets a split of its own; it was held until the first split was
+#: computed, a frame past the latency bound and past the detector's own bound.
+EDGE_IN_FIRST_WINDOW = (
+    [FeatureSpec(name="f0", unit="", low=0.0, high=1.0)],
+    [
+        FeatureFrame(robot="r1", t=round(0.1 * k, 10), seq=k, values={"f0": v})
+        for k, v in enumerate([None, 0.0, 0.0, 0.0, 0.0, 0.0, *[None] * 6])
+    ],
+    msgspec.structs.replace(METHODS["robust"].params, window=6, tolerance=0.3, min_agree=1),
+    True,
+)
+
+
 @settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(demonstrations())
+@example(EDGE_IN_FIRST_WINDOW)
 def test_streaming_is_ordered_bounded_and_equal_to_a_whole_run(
     demo: tuple[list[FeatureSpec], list[FeatureFrame], SegmenterParams, bool],
 ) -> None:

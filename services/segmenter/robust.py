@@ -26,7 +26,8 @@ For a feature with declared range ``[low, high]``, sampled once per frame:
    valid after an invalid one is an ``appear`` candidate, invalid after valid (not a
    dropout) a ``disappear``, whatever their size; their cost is the ``|D|`` at that split
    too (a wall lost from 0.5 m is a bigger change than one lost at the edge of reach), so
-   they are emitted once it is known (unsized, cost 0, in a recording's last window).
+   they are emitted once it is known (unsized, cost 0, in a recording's first and last
+   window).
 
 A candidate at split ``s`` is final once sample ``s + w`` has arrived, so this detector
 adds at most ``w`` samples of latency.
@@ -184,6 +185,10 @@ def robust_stream(
         keep(x)
         history.append(x)
         if len(history) < 2 * w:
+            # An edge in the first window never gets a split of its own (the first is
+            # at sample w): it goes out unsized once the bound passes it, as any other.
+            for k in [k for k in edges if k < w and k <= i + 1 - w]:
+                emit((name, k, edges.pop(k), 0.0))
             continue
         # Split s = i - w + 1: the left window is history[:w], the right history[w:].
         xs = list(history)
