@@ -1,17 +1,45 @@
 """The bus kit: small helpers every service, the console and the tests share.
 
+Use these instead of writing the loop again:
+
 - :func:`poll`: the one bounded wait for a condition (no bare sleeps elsewhere);
 - :class:`Throttle`: the one throttled logger (one warning per kind of trouble, then a
   count), so a flood of bad input cannot flood the log;
+- :class:`Presence` / :func:`alive_now`: who is on the bus (liveliness), watched or
+  asked once (below);
 - :class:`Inbox`: the hand-off from Zenoh callbacks to a worker, bounded by count and
   bytes before queueing, with a drop counter; :func:`payload_of` refuses a huge payload
   without copying it;
 - :class:`WriterGuard`: one writer per robot, through liveliness;
-- :func:`get_one` / :func:`fetch_map`: the first *usable* reply to a query (a rogue
-  reply cannot win by being first), the map fetch everyone shares;
+- :func:`get_one` / :func:`fetch_map` / :func:`wait_for_map`: the first *usable* reply
+  to a query (a rogue reply cannot win by being first), the map fetch everyone shares
+  and its retrying form;
 - :func:`advanced_publishers` / :func:`advanced_subscribers` and
   :func:`wait_for_publishers`: who this session can see on a key (advanced publishers and
   subscribers declared with detection), so a late joiner can wait for them.
+
+Presence (stable API: the console, ``up``, ``health``, the teacher and ``watch`` use it).
+Every service declares a liveliness token (``keys.alive_key(robot, service)``):
+
+- :class:`Presence` ``(session, key_expr, *, parse=None, on_change=None)`` keeps, up to
+  date, the names of the tokens alive on ``key_expr`` (a liveliness subscriber *with
+  history*, so tokens declared before it count too). ``parse`` turns a token's key into
+  the name kept (default: the key itself; :func:`service_name` gives the service of an
+  ``alive_key``); a token whose key ``parse`` refuses is ignored, so a rogue token cannot
+  break the watcher. Thread-safe:
+
+  - :meth:`Presence.alive` -> ``frozenset[str]``, the names alive now;
+  - :meth:`Presence.missing` ``(names)`` -> those of ``names`` not alive, in order;
+  - :meth:`Presence.wait_for` ``(want, timeout)`` -> ``bool``: waits (woken by each
+    change, no polling) until ``want`` (a name, or a predicate on the alive set) holds,
+    or ``timeout`` s pass;
+  - ``on_change(name, alive)`` is called on Zenoh's callback thread when a name appears
+    (``True``) or goes (``False``), once per transition; it must never block (hand work
+    to a queue), and an exception it raises is logged (throttled), not propagated;
+  - :meth:`Presence.close` (or ``with Presence(...) as p:``) undeclares the subscriber.
+
+- :func:`alive_now` ``(session, key_expr, *, parse=None, timeout=1.0)`` -> ``set[str]``:
+  a one-shot ``liveliness().get``, every reply drained, for a question asked once.
 """
 
 from __future__ import annotations
@@ -21,7 +49,8 @@ import queue
 import threading
 import time
 from collections import Counter, OrderedDict, deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from types import TracebackType
 from typing import Any, Generic, TypeVar
 
 import zenoh
@@ -34,6 +63,8 @@ from protocol.messages import WorldMap, decode
 #: publisher or subscriber detection) put their liveliness tokens.
 ADV_PUB = "@adv/pub"
 ADV_SUB = "@adv/sub"
+
+log = logging.getLogger("apprentice.bus")
 
 
 def poll(condition: Callable[[], bool], timeout: float, *, interval: float = 0.01) -> bool:
@@ -51,12 +82,10 @@ def poll(condition: Callable[[], bool], timeout: float, *, interval: float = 0.0
 
 
 def _advanced(session: zenoh.Session, key: str, chunk: str, timeout: float) -> set[str]:
-    found: set[str] = set()
-    for reply in session.liveliness().get(f"{key}/{chunk}/**", timeout=timeout):
-        if reply.ok is not None:
-            parts = str(reply.ok.key_expr).split(f"/{chunk}/", 1)[-1].split("/")
-            found.add("/".join(parts[:2]))
-    return found
+    def entity(token: str) -> str:
+        return "/".join(token.split(f"/{chunk}/", 1)[-1].split("/")[:2])
+
+    return alive_now(session, f"{key}/{chunk}/**", parse=entity, timeout=timeout)
 
 
 def advanced_publishers(session: zenoh.Session, key: str, *, timeout: float = 1.0) -> set[str]:
@@ -132,6 +161,133 @@ class Throttle:
         return True
 
 
+#: Turns a token's key into the name the watcher keeps; raises for a key it refuses.
+Parse = Callable[[str], str]
+
+
+def service_name(key: str) -> str:
+    """The service of an ``alive_key`` (raises :class:`~protocol.errors.KeyError_` if not one)."""
+    return keys.parse_alive_key(key)[1]
+
+
+def _name(parse: Parse | None, key: str) -> str | None:
+    if parse is None:
+        return key
+    try:
+        return parse(key)
+    except Exception:  # a token key that does not fit: not ours to judge, not fatal
+        return None
+
+
+class Presence:
+    """The names of the liveliness tokens alive on ``key_expr``, kept up to date.
+
+    See the module docstring for the contract; in short: :meth:`alive`,
+    :meth:`missing`, :meth:`wait_for`, ``on_change`` (never blocks), :meth:`close`.
+    Undeclare it (``close``) before its session closes.
+    """
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        key_expr: str,
+        *,
+        parse: Parse | None = None,
+        on_change: Callable[[str, bool], None] | None = None,
+    ) -> None:
+        self.key_expr = key_expr
+        self._parse = parse
+        self._on_change = on_change
+        self._tokens: dict[str, str] = {}  # token key -> name
+        self._changed = threading.Condition(threading.Lock())
+        self._throttle = Throttle(log, interval=30.0)
+        self._subscriber: zenoh.Subscriber[None] | None = session.liveliness().declare_subscriber(
+            key_expr, self._on_token, history=True
+        )
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        name = _name(self._parse, key)
+        if name is None:
+            return
+        put = sample.kind == zenoh.SampleKind.PUT
+        with self._changed:
+            before = name in self._tokens.values()
+            if put:
+                self._tokens[key] = name
+            else:
+                self._tokens.pop(key, None)
+            after = name in self._tokens.values()
+            self._changed.notify_all()
+        if before != after and self._on_change is not None:
+            try:
+                self._on_change(name, after)
+            except Exception as exc:  # the watcher must survive its listener
+                self._throttle.warn(
+                    f"on_change/{self.key_expr}",
+                    f"the presence listener on {self.key_expr} failed on {name!r}: {exc!r}",
+                )
+
+    def alive(self) -> frozenset[str]:
+        """The names alive now."""
+        with self._changed:
+            return frozenset(self._tokens.values())
+
+    def missing(self, names: Iterable[str]) -> list[str]:
+        """Those of ``names`` with no token alive now, in the order given."""
+        alive = self.alive()
+        return [name for name in names if name not in alive]
+
+    def wait_for(self, want: str | Callable[[frozenset[str]], bool], timeout: float) -> bool:
+        """Wait until ``want`` (a name alive, or a predicate on the alive set) holds.
+
+        Returns whether it held within ``timeout`` s; wakes on every change, no polling.
+        """
+        test = (lambda alive: want in alive) if isinstance(want, str) else want
+        with self._changed:
+            return self._changed.wait_for(
+                lambda: test(frozenset(self._tokens.values())), max(0.0, timeout)
+            )
+
+    def close(self) -> None:
+        """Undeclare the subscriber (again: nothing; a closed session: logged, not raised)."""
+        subscriber, self._subscriber = self._subscriber, None
+        if subscriber is None:
+            return
+        try:
+            subscriber.undeclare()
+        except zenoh.ZError as exc:  # the session may already be closing
+            log.debug("undeclaring the presence watcher on %s failed: %s", self.key_expr, exc)
+
+    def __enter__(self) -> Presence:
+        return self
+
+    def __exit__(
+        self,
+        kind: type[BaseException] | None,
+        error: BaseException | None,
+        trace: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+def alive_now(
+    session: zenoh.Session, key_expr: str, *, parse: Parse | None = None, timeout: float = 1.0
+) -> set[str]:
+    """The names of the tokens alive on ``key_expr``, asked once (waits up to ``timeout`` s).
+
+    Every reply is drained, so the query is over when this returns; tokens ``parse``
+    refuses are left out, as in :class:`Presence`.
+    """
+    found: set[str] = set()
+    for reply in session.liveliness().get(key_expr, timeout=timeout):
+        if reply.ok is not None:
+            name = _name(parse, str(reply.ok.key_expr))
+            if name is not None:
+                found.add(name)
+    return found
+
+
 T = TypeVar("T")
 
 
@@ -156,7 +312,7 @@ class Inbox(Generic[T]):
         self.name = name
         self.max_items = max_items
         self.max_bytes = max_bytes
-        self._throttle = throttle or Throttle(logging.getLogger("apprentice.bus"))
+        self._throttle = throttle or Throttle(log)
         self._items: deque[tuple[T, int]] = deque()
         self._bytes = 0
         self._ready = threading.Condition(threading.Lock())
@@ -237,6 +393,10 @@ def exact_key_problem(query: zenoh.Query, key: str) -> str | None:
     return f"commands must name one robot: asked on {asked!r}, this queryable serves {key!r}"
 
 
+def _writer_zid(key: str) -> str:
+    return keys.parse_writer_key(key)[2]
+
+
 class WriterGuard:
     """One writer per robot: this session's writer token, and a watch for any other.
 
@@ -274,10 +434,7 @@ class WriterGuard:
     def claim(self, robot: str, *, timeout: float = 1.0) -> None:
         """Refuse (ApprenticeError) if another session writes ``robot``; else claim it."""
         key = self._keys.writer_key(robot, self._service)
-        for reply in self._session.liveliness().get(key, timeout=timeout):
-            if reply.ok is None:
-                continue
-            _, _, zid = self._keys.parse_writer_key(str(reply.ok.key_expr))
+        for zid in alive_now(self._session, key, parse=_writer_zid, timeout=timeout):
             if zid != self._zid:
                 raise ApprenticeError(
                     f"another {self._service} service (session {zid}) already serves robot "
@@ -356,7 +513,7 @@ def get_one(
     and error replies are skipped with a throttled warning, so a rogue reply cannot win
     just by being first. ``None`` when no usable reply came within ``timeout``.
     """
-    warn = throttle or Throttle(logging.getLogger("apprentice.bus"))
+    warn = throttle or Throttle(log)
     for reply in session.get(key, payload=payload, timeout=timeout):
         if reply.ok is None:
             warn.warn(f"err/{key}", f"the query on {key} was answered with an error: skipped")
