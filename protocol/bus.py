@@ -551,3 +551,47 @@ def fetch_map(
         session, keys.map_key(robot), WorldMap, timeout=timeout, accept=check, throttle=throttle
     )
     return found if isinstance(found, WorldMap) else None
+
+
+def wait_for_map(
+    session: zenoh.Session,
+    robot: str,
+    *,
+    timeout: float | None = None,
+    retry: float = 1.0,
+    query_timeout: float = 2.0,
+    stop: threading.Event | None = None,
+    accept: Callable[[WorldMap], str | None] | None = None,
+    check: Callable[[], None] | None = None,
+    on_miss: Callable[[int], None] | None = None,
+    throttle: Throttle | None = None,
+) -> WorldMap | None:
+    """Ask for ``robot``'s map (:func:`fetch_map`) once every ``retry`` s until one comes.
+
+    Gives up (``None``) when ``stop`` is set or ``timeout`` s pass (``None``: never).
+    Before each attempt ``check()`` runs (it may raise to give up, e.g. a child process
+    died); after each miss ``on_miss(attempt)`` can say whom we wait for. Blocks: call it
+    from a worker thread, never from a Zenoh callback.
+    """
+    deadline = None if timeout is None else time.monotonic() + timeout
+    stop = stop or threading.Event()
+    warn = throttle or Throttle(log)
+    attempt = 0
+    while not stop.is_set():
+        if check is not None:
+            check()
+        began = time.monotonic()
+        left = query_timeout if deadline is None else min(query_timeout, deadline - began)
+        if left <= 0:
+            return None
+        attempt += 1
+        world = fetch_map(session, robot, timeout=left, accept=accept, throttle=warn)
+        if world is not None:
+            return world
+        if on_miss is not None:
+            on_miss(attempt)
+        pause = retry - (time.monotonic() - began)
+        if deadline is not None:
+            pause = min(pause, deadline - time.monotonic())
+        stop.wait(max(0.0, pause))
+    return None

@@ -99,6 +99,7 @@ def test_before_the_map_there_are_no_frames_and_commands_wait(tmp_path: Path) ->
     ):
         assert not outcome.reply.accepted
         assert "waiting for the robot's map" in outcome.reply.reason
+        assert outcome.reply.retryable  # it is about now: a teacher asks again
     e.on_state(state(0.1))
     e.on_detections(detections(0.1))
     specs, frame = e.set_map(WORLD)

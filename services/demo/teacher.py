@@ -10,7 +10,6 @@ and the segmenter's summary from the bus.
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import math
 import queue
@@ -24,9 +23,11 @@ import zenoh
 import zenoh.ext
 
 from protocol import keys
+from protocol.bus import Presence, poll, service_name, wait_for_map
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     Boundary,
+    CommandReply,
     DemoCommand,
     DemoEnded,
     DemoEvent,
@@ -193,23 +194,13 @@ def query_map(
     session: zenoh.Session, robot: str, timeout: float, check: Callable[[], None] | None = None
 ) -> WorldMap:
     """Ask the robot service for its map, retrying until it answers or ``timeout`` passes."""
-    deadline = time.monotonic() + timeout
-    last = "no reply"
-    while time.monotonic() < deadline:
-        if check is not None:
-            check()
-        for reply in session.get(keys.map_key(robot), timeout=2.0):
-            if reply.ok is None:
-                last = reply.err.payload.to_string() if reply.err else "error reply"
-                continue
-            try:
-                return decode(reply.ok.payload.to_bytes(), WorldMap)
-            except ProtocolError as exc:
-                last = str(exc)
-        time.sleep(0.1)
-    raise ApprenticeError(
-        f"the robot {robot!r} did not answer its map within {timeout:g} s: {last}"
-    )
+    world = wait_for_map(session, robot, timeout=timeout, retry=0.1, check=check)
+    if world is None:
+        raise ApprenticeError(
+            f"the robot {robot!r} did not answer its map within {timeout:g} s (an error or "
+            "malformed reply, if one came, is in the log)"
+        )
+    return world
 
 
 def wait_alive(
@@ -219,22 +210,22 @@ def wait_alive(
     timeout: float,
     check: Callable[[], None] | None = None,
 ) -> None:
-    """Wait until every service in ``services`` has its liveliness token on the bus."""
-    deadline = time.monotonic() + timeout
-    missing = set(services)
-    while time.monotonic() < deadline:
+    """Wait until every service in ``services`` has its liveliness token on the bus.
+
+    ``check()`` runs every poll and may raise to give up (a child process died).
+    """
+
+    def ready() -> bool:
         if check is not None:
             check()
-        for reply in session.liveliness().get(keys.alive_key(robot, "*"), timeout=1.0):
-            if reply.ok is not None:
-                with contextlib.suppress(ApprenticeError):
-                    missing.discard(keys.parse_alive_key(str(reply.ok.key_expr))[1])
-        if not missing:
+        return not presence.missing(services)
+
+    with Presence(session, keys.alive_key(robot), parse=service_name) as presence:
+        if poll(ready, timeout, interval=0.1):
             return
-        time.sleep(0.1)
+        missing = presence.missing(services)
     raise ApprenticeError(
-        f"services not on the bus after {timeout:g} s: {', '.join(sorted(missing))} "
-        f"(robot {robot!r})"
+        f"services not on the bus after {timeout:g} s: {', '.join(missing)} (robot {robot!r})"
     )
 
 
@@ -333,12 +324,12 @@ def run_teacher(
         first = _first_state(bus, config.discovery_timeout)
         truth = _Truth(scenario, first.tasks_done, places)
         total = scenario.task_count()
-        demo = _start_demo(
+        demo = start_demo(
             session,
             robot,
-            config.discovery_timeout,
             DemoCommand(action="start", features=list(scenario.features), name=scenario.name),
-        )
+            config.discovery_timeout,
+        ).demo
         if not demo:
             raise ApprenticeError(
                 "the feature service accepted the demonstration but named no demo id"
@@ -460,21 +451,34 @@ def run_teacher(
         bus.close()
 
 
-def _start_demo(
-    session: zenoh.Session, robot: str, timeout: float, command: DemoCommand
-) -> str | None:
-    """Start the demonstration, retrying while the feature service is still starting up."""
-    deadline = time.monotonic() + timeout
-    while True:
-        reply = request(session, keys.cmd_key(robot, "demo"), command)
-        if reply.accepted:
-            return reply.demo
-        # A feature service that has not yet had the robot's map refuses with "waiting ...".
-        if "waiting" not in reply.reason and "no reply" not in reply.reason:
-            raise ApprenticeError(f"the demo command was refused: {reply.reason}")
-        if time.monotonic() > deadline:
-            raise ApprenticeError(f"the demo command was refused for {timeout:g} s: {reply.reason}")
-        time.sleep(0.1)
+def start_demo(
+    session: zenoh.Session,
+    robot: str,
+    command: DemoCommand,
+    timeout: float,
+    *,
+    request_timeout: float = 5.0,
+    what: str = "the demo command",
+) -> CommandReply:
+    """Send ``command`` on ``cmd/demo``, again every 0.1 s while the refusal is retryable
+    (a feature service still waiting for the map, nobody serving yet), up to ``timeout`` s.
+
+    Returns the accepting reply; raises :class:`ApprenticeError` saying why ``what`` was
+    refused (at once for a refusal that is not retryable).
+    """
+    key = keys.cmd_key(robot, "demo")
+    last = CommandReply(accepted=False, reason="not sent")
+
+    def accepted() -> bool:
+        nonlocal last
+        last = request(session, key, command, timeout=request_timeout)
+        if not last.accepted and not last.retryable:
+            raise ApprenticeError(f"{what} was refused: {last.reason}")
+        return last.accepted
+
+    if not poll(accepted, timeout, interval=0.1):
+        raise ApprenticeError(f"{what} was refused for {timeout:g} s: {last.reason}")
+    return last
 
 
 def _first_state(bus: _Bus, timeout: float) -> RobotState:

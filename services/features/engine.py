@@ -196,7 +196,7 @@ class FeatureEngine:
     def command_features(self, command: FeaturesCommand) -> Outcome:
         """Change the selection; refused mid-demonstration or for unknown names."""
         if self.registry is None:
-            return self._refuse(self._waiting())
+            return self._refuse(self._waiting(), retryable=True)
         if self._recording is not None:
             return self._refuse(
                 f"demonstration {self.demo} is being recorded: the salient features can "
@@ -249,7 +249,7 @@ class FeatureEngine:
                 demo=self.demo,
             )
         if self.registry is None:
-            return self._refuse(self._waiting())
+            return self._refuse(self._waiting(), retryable=True)
         names = self.selected
         if command.features is not None:
             if not command.features:
@@ -334,9 +334,9 @@ class FeatureEngine:
             f"--robot {self.robot}' running?"
         )
 
-    def _refuse(self, reason: str, *, demo: str | None = None) -> Outcome:
+    def _refuse(self, reason: str, *, demo: str | None = None, retryable: bool = False) -> Outcome:
         # A teacher polls until the map is in: that refusal only at DEBUG, the map
         # fetcher already says what the service is waiting for.
         level = logging.DEBUG if self.registry is None else logging.INFO
         log.log(level, "refused: %s", reason)
-        return Outcome(CommandReply(accepted=False, reason=reason, demo=demo))
+        return Outcome(CommandReply(accepted=False, reason=reason, demo=demo, retryable=retryable))

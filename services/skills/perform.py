@@ -43,7 +43,7 @@ from protocol.messages import (
 )
 from protocol.session import ZenohOptions, open_session, request
 from services.demo import orchestrate
-from services.demo.teacher import query_map, wait_alive
+from services.demo.teacher import query_map, start_demo, wait_alive
 from services.skills.controllers import Context, Controller, fired
 from services.skills.recorder import ContextRecorder
 from services.skills.repertoire import DemoRecord, Repertoire
@@ -171,17 +171,9 @@ def drive(
     try:
         inputs.recorder.set_map(query_map(session, robot, timeout=30.0))
         command = DemoCommand(action="start", features=task.features or None, name=name)
-        deadline = time.monotonic() + 30.0
-        while True:
-            started = request(session, keys.cmd_key(robot, "demo"), command, timeout=10.0)
-            if started.accepted:
-                break
-            # A feature service still waiting for the robot's map refuses for a moment.
-            if "waiting" not in started.reason or time.monotonic() > deadline:
-                raise ApprenticeError(
-                    f"the feature service refused the performance: {started.reason}"
-                )
-            time.sleep(0.1)
+        started = start_demo(
+            session, robot, command, 30.0, request_timeout=10.0, what="the performance"
+        )
         result = Performance(steps_done=0, demo=started.demo or "")
         # An idle --max-speed robot does not step: a standstill command gives the first tick.
         request(session, velocity_key, VelocityCommand(v=0.0, omega=0.0, duration=TICK))
