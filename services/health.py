@@ -15,7 +15,6 @@ import dataclasses
 import logging
 import os
 import sys
-import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -23,6 +22,7 @@ from dataclasses import dataclass
 import zenoh
 
 from protocol import keys
+from protocol.bus import Presence
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, add_zenoh_arguments, open_session, options_from_args
 from services.logs import add_log_level_argument, setup_logging
@@ -55,18 +55,9 @@ class HealthConfig:
 
 def wait_alive(session: zenoh.Session, config: HealthConfig, timeout: float) -> bool:
     """Whether a token matching ``config.key`` is (or appears) on the bus within ``timeout`` s."""
-    seen = threading.Event()
-
-    def on_token(sample: zenoh.Sample) -> None:
-        if sample.kind == zenoh.SampleKind.PUT:
-            seen.set()
-
-    # history=True reports tokens already declared, so a live service answers at once.
-    subscriber = session.liveliness().declare_subscriber(config.key, on_token, history=True)
-    try:
-        return seen.wait(max(0.0, timeout))
-    finally:
-        subscriber.undeclare()
+    # The watcher's history reports tokens already declared, so a live service answers at once.
+    with Presence(session, config.key) as presence:
+        return presence.wait_for(lambda alive: bool(alive), timeout)
 
 
 def bounded(options: ZenohOptions, timeout: float) -> ZenohOptions:

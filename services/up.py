@@ -29,6 +29,7 @@ from urllib.parse import quote
 import zenoh
 
 from protocol import cli_flags, keys, security
+from protocol.bus import Presence, service_name
 from protocol.errors import ApprenticeError
 from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
 from services import launcher
@@ -212,37 +213,6 @@ class UpConfig:
         return " ".join(parts) + " "
 
 
-class Presence:
-    """The liveliness tokens of one robot's services, kept up to date by a subscriber."""
-
-    def __init__(self, session: zenoh.Session, robot: str) -> None:
-        self._lock = threading.Lock()
-        self._alive: set[str] = set()
-        self.changes: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
-        self._subscriber = session.liveliness().declare_subscriber(
-            keys.alive_key(robot, "*"), self._on_token, history=True
-        )
-
-    def _on_token(self, sample: zenoh.Sample) -> None:
-        try:
-            _, service = keys.parse_alive_key(str(sample.key_expr))
-        except ApprenticeError:
-            return
-        alive = sample.kind == zenoh.SampleKind.PUT
-        with self._lock:
-            (self._alive.add if alive else self._alive.discard)(service)
-        self.changes.put((service, alive))
-
-    def missing(self, services: Sequence[str]) -> list[str]:
-        """Those of ``services`` with no token on the bus now."""
-        with self._lock:
-            return [s for s in services if s not in self._alive]
-
-    def close(self) -> None:
-        """Undeclare the subscriber."""
-        self._subscriber.undeclare()
-
-
 class _Output:
     """Children's lines to stderr, prefixed with the service name; notes the viewer URL."""
 
@@ -324,6 +294,20 @@ def router_options(config: UpConfig) -> ZenohOptions:
     )
 
 
+def watch_services(
+    session: zenoh.Session, robot: str
+) -> tuple[Presence, queue.SimpleQueue[tuple[str, bool]]]:
+    """A watcher of ``robot``'s services and the queue of their comings and goings."""
+    changes: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
+    presence = Presence(
+        session,
+        keys.alive_key(robot),
+        parse=service_name,
+        on_change=lambda service, alive: changes.put((service, alive)),  # never blocks
+    )
+    return presence, changes
+
+
 def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     """Supervise the services until ``stop`` is set; 1 when a service exhausted its restarts."""
     (config.out / "logs").mkdir(parents=True, exist_ok=True)
@@ -335,7 +319,7 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     ]
     policy = RestartPolicy(max_restarts=config.max_restarts, grace=config.grace)
     supervisor = Supervisor(specs, policy, output)
-    presence = Presence(session, config.robot)
+    presence, changes = watch_services(session, config.robot)
     log.info(
         "Zenoh router listening on %s (%s); starting %s",
         config.endpoint,
@@ -344,7 +328,7 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     )
     supervisor.start()
     try:
-        _watch(config, supervisor, presence, output, stop)
+        _watch(config, supervisor, presence, changes, output, stop)
     finally:
         log.info("stopping %s", ", ".join(SERVICES))
         supervisor.stop()
@@ -360,6 +344,7 @@ def _watch(
     config: UpConfig,
     supervisor: Supervisor,
     presence: Presence,
+    changes: queue.SimpleQueue[tuple[str, bool]],
     output: _Output,
     stop: threading.Event,
 ) -> None:
@@ -370,8 +355,8 @@ def _watch(
     warned = False
     while not stop.is_set() and supervisor.failed is None:
         supervisor.poll()
-        while not presence.changes.empty():
-            service, alive = presence.changes.get()
+        while not changes.empty():
+            service, alive = changes.get()
             if service in SERVICES and ready:
                 log.info("%s of %s is %s", service, config.robot, "alive" if alive else "gone")
         missing = presence.missing(SERVICES)
