@@ -23,7 +23,7 @@ import zenoh
 from zenoh.ext import CacheConfig, MissDetectionConfig, declare_advanced_publisher
 
 from protocol import keys
-from protocol.bus import Inbox, Throttle, exact_key_problem, fetch_map, payload_of
+from protocol.bus import Inbox, Throttle, exact_key_problem, payload_of, wait_for_map
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     MAX_FEATURES,
@@ -375,16 +375,8 @@ def _fetch_map(
 ) -> None:
     """Ask the robot for its map until it answers (runs in its own thread: ``get`` blocks)."""
     key = keys.map_key(robot)
-    attempt = 0
-    while not stop.is_set():
-        attempt += 1
-        began = time.monotonic()
-        world_map = fetch_map(session, robot, timeout=retry, accept=usable_map)
-        if world_map is not None:
-            log.info("got the map of world %s from robot %s", world_map.world, robot)
-            while not inbox.offer(("map", world_map)) and not stop.wait(0.1):
-                pass  # the map must get through: retry while the inbox is full
-            return
+
+    def waiting(attempt: int) -> None:
         # Say so on the first miss and then every tenth, not once a second forever.
         if attempt == 1 or attempt % 10 == 0:
             log.info(
@@ -394,7 +386,21 @@ def _fetch_map(
                 attempt,
                 robot,
             )
-        stop.wait(max(0.0, retry - (time.monotonic() - began)))
+
+    world_map = wait_for_map(
+        session,
+        robot,
+        retry=retry,
+        query_timeout=retry,
+        stop=stop,
+        accept=usable_map,
+        on_miss=waiting,
+    )
+    if world_map is None:
+        return  # stopped
+    log.info("got the map of world %s from robot %s", world_map.world, robot)
+    while not inbox.offer(("map", world_map)) and not stop.wait(0.1):
+        pass  # the map must get through: retry while the inbox is full
 
 
 class _Publishers:

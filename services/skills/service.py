@@ -29,6 +29,7 @@ import zenoh
 import zenoh.ext as zext
 
 from protocol import keys
+from protocol.bus import wait_for_map
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     Boundary,
@@ -43,7 +44,6 @@ from protocol.messages import (
     RobotState,
     Scan,
     SegmentStream,
-    WorldMap,
     decode,
     encode,
 )
@@ -230,15 +230,6 @@ def _fetch_map(
     stop: threading.Event,
 ) -> None:
     """Ask the robot for its map until it answers (own thread: ``get`` blocks)."""
-    key = keys.map_key(robot)
-    while not stop.is_set():
-        began = time.monotonic()
-        for reply in session.get(key, timeout=retry):
-            if reply.ok is None:
-                continue
-            try:
-                inbox.put(("map", decode(reply.ok.payload.to_bytes(), WorldMap)))
-                return
-            except ProtocolError as exc:
-                log.warning("dropped a malformed map from %s: %s", key, exc)
-        stop.wait(max(0.0, retry - (time.monotonic() - began)))
+    world = wait_for_map(session, robot, retry=retry, query_timeout=retry, stop=stop)
+    if world is not None:
+        inbox.put(("map", world))
