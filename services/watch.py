@@ -33,7 +33,7 @@ import zenoh
 import zenoh.ext as zext
 
 from protocol import keys
-from protocol.bus import Inbox, Throttle, payload_of
+from protocol.bus import Inbox, Throttle, alive_now, payload_of, service_name
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
@@ -449,10 +449,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _services_alive(session: zenoh.Session, robot: str) -> bool:
     """Whether any service of ``robot`` (``*``: any robot) has its token on the bus."""
-    replies = session.liveliness().get(keys.alive_key(robot, "*"), timeout=1.0)
-    return any(
-        reply.ok is not None and "/alive/watch" not in str(reply.ok.key_expr) for reply in replies
-    )
+    return bool(alive_now(session, keys.alive_key(robot), parse=service_name))
 
 
 def _where(options: Any) -> str:
