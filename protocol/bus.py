@@ -514,7 +514,12 @@ def get_one(
     just by being first. ``None`` when no usable reply came within ``timeout``.
     """
     warn = throttle or Throttle(log)
-    for reply in session.get(key, payload=payload, timeout=timeout):
+    # No consolidation: by default Zenoh keeps one reply per key, so a rogue reply could
+    # replace the real one unseen; this way every reply comes and is judged on its own.
+    replies = session.get(
+        key, payload=payload, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE
+    )
+    for reply in replies:
         if reply.ok is None:
             warn.warn(f"err/{key}", f"the query on {key} was answered with an error: skipped")
             continue

@@ -13,9 +13,9 @@ import time
 
 import zenoh
 
-from protocol.errors import ProtocolError
+from protocol.bus import Throttle, fetch_map
 from protocol.keys import map_key
-from protocol.messages import WorldMap, decode
+from protocol.messages import WorldMap
 from services.mirror.inbox import Inbox
 
 log = logging.getLogger("apprentice.mirror")
@@ -38,6 +38,7 @@ class MapFetcher:
         self._retry = retry
         self._timeout = timeout
         self._remind = remind
+        self._throttle = Throttle(log)  # error, malformed and other robots' map replies
         self._lock = threading.Lock()
         self._wanted: dict[str, float] = {}  # robot -> when it was last asked for (monotonic)
         self._since: dict[str, float] = {}  # robot -> when we started waiting
@@ -90,28 +91,11 @@ class MapFetcher:
             self._wake.clear()
 
     def _fetch(self, robot: str) -> WorldMap | None:
-        key = map_key(robot)
         try:
-            replies = self._session.get(key, timeout=self._timeout)
-        except zenoh.ZError as exc:
-            log.warning("could not query the map at %s: %s", key, exc)
+            return fetch_map(self._session, robot, timeout=self._timeout, throttle=self._throttle)
+        except zenoh.ZError as exc:  # the session is closing
+            log.warning("could not query the map at %s: %s", map_key(robot), exc)
             return None
-        world = None
-        for reply in replies:  # drain every reply, so the query is finished when we return
-            if reply.ok is None:
-                err = reply.err.payload.to_string() if reply.err is not None else "?"
-                log.warning("the map queryable %s answered with an error: %s", key, err)
-                continue
-            try:
-                got = decode(reply.ok.payload.to_bytes(), WorldMap)
-            except ProtocolError as exc:
-                log.warning("dropped a malformed map from %s: %s", reply.ok.key_expr, exc)
-                continue
-            if got.robot != robot:
-                log.warning("dropped a map of robot %r that came from %s", got.robot, key)
-                continue
-            world = world or got
-        return world
 
     def _note_waiting(self, robot: str) -> None:
         now = time.monotonic()
