@@ -393,8 +393,10 @@ def exact_key_problem(query: zenoh.Query, key: str) -> str | None:
     return f"commands must name one robot: asked on {asked!r}, this queryable serves {key!r}"
 
 
-def _writer_zid(key: str) -> str:
-    return keys.parse_writer_key(key)[2]
+def _writer(key: str) -> str:
+    """``robot/zid`` of a :func:`~protocol.keys.writer_key` (a robot id has no ``/``)."""
+    robot, _, zid = keys.parse_writer_key(key)
+    return f"{robot}/{zid}"
 
 
 class WriterGuard:
@@ -427,14 +429,15 @@ class WriterGuard:
         self.mine: set[str] = set()
         self.others: dict[str, set[str]] = {}  # robot -> other writers' zids
         self._tokens: dict[str, object] = {}
-        self._watch = session.liveliness().declare_subscriber(
-            keys.writer_key(robot, service), self._seen, history=True
+        self._watch = Presence(
+            session, keys.writer_key(robot, service), parse=_writer, on_change=self._seen
         )
 
     def claim(self, robot: str, *, timeout: float = 1.0) -> None:
         """Refuse (ApprenticeError) if another session writes ``robot``; else claim it."""
         key = self._keys.writer_key(robot, self._service)
-        for zid in alive_now(self._session, key, parse=_writer_zid, timeout=timeout):
+        for writer in alive_now(self._session, key, parse=_writer, timeout=timeout):
+            zid = writer.split("/")[1]
             if zid != self._zid:
                 raise ApprenticeError(
                     f"another {self._service} service (session {zid}) already serves robot "
@@ -465,15 +468,12 @@ class WriterGuard:
         if token is not None:
             token.undeclare()  # type: ignore[attr-defined]
 
-    def _seen(self, sample: zenoh.Sample) -> None:
-        try:
-            robot, _, zid = self._keys.parse_writer_key(str(sample.key_expr))
-        except Exception:  # a malformed token key: not ours to judge
-            return
+    def _seen(self, writer: str, alive: bool) -> None:
+        robot, zid = writer.split("/")
         if zid == self._zid:
             return
         with self._lock:
-            if sample.kind == zenoh.SampleKind.PUT:
+            if alive:
                 self.others.setdefault(robot, set()).add(zid)
             else:
                 self.others.get(robot, set()).discard(zid)
@@ -494,7 +494,7 @@ class WriterGuard:
         """Undeclare the tokens and the watch."""
         for robot in list(self._tokens):
             self.release(robot)
-        self._watch.undeclare()
+        self._watch.close()
 
 
 def get_one(
