@@ -15,6 +15,7 @@ that started the children (the parent-death signal is tied to that thread), then
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import os
 import signal
@@ -25,6 +26,8 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import IO
+
+from protocol.bus import poll
 
 log = logging.getLogger("apprentice.up")
 
@@ -134,8 +137,7 @@ class Supervisor:
         for child in reversed(running):
             proc = child.proc
             assert proc is not None
-            while not _exited(proc) and time.monotonic() < deadline:
-                time.sleep(0.02)
+            poll(functools.partial(_exited, proc), deadline - time.monotonic(), interval=0.02)
             if not _exited(proc):
                 log.warning(
                     "%s did not stop within %g s of SIGTERM: killing it",

@@ -29,6 +29,7 @@ import msgspec
 import zenoh
 
 from protocol import keys
+from protocol.bus import poll
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     DemoCommand,
@@ -331,10 +332,12 @@ def perform_trial(
             wait_alive(running.session, robot, (*launch.services, "skills"), 30.0, running.check)
             performance = drive(running.session, task, robot, name, stop)
             record_path = out_dir / "skills" / "performances" / f"{robot}-{name}.json"
-            deadline = time.monotonic() + 30.0
-            while not record_path.exists() and time.monotonic() < deadline:
-                running.check()
-                time.sleep(0.1)
+
+            def recorded() -> bool:
+                running.check()  # raises if a service died meanwhile
+                return record_path.exists()
+
+            poll(recorded, 30.0, interval=0.1)
         finally:
             skills_stop.set()
             thread.join(timeout=10.0)

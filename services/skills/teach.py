@@ -13,7 +13,6 @@ import functools
 import json
 import logging
 import threading
-import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,6 +20,7 @@ from pathlib import Path
 import zenoh
 
 from protocol import keys
+from protocol.bus import poll
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import SegmentLabel, decode
 from protocol.session import ZenohOptions, open_session
@@ -132,15 +132,17 @@ def _collect(heard: list[SegmentLabel], sample: zenoh.Sample) -> None:
 
 
 def _wait_learned(store: Path, before: int, timeout: float) -> str:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        path = store / "repertoire.json"
-        if path.exists():
-            demos = Repertoire.load(path).data.demos
-            if len(demos) > before:
-                return demos[-1].id
-        time.sleep(0.1)
-    raise ApprenticeError(f"the skills service learned nothing within {timeout:g} s")
+    path = store / "repertoire.json"
+    learned: list[str] = []
+
+    def grew() -> bool:
+        demos = Repertoire.load(path).data.demos if path.exists() else []
+        learned[:] = [d.id for d in demos[before:]]
+        return bool(learned)
+
+    if not poll(grew, timeout, interval=0.1):
+        raise ApprenticeError(f"the skills service learned nothing within {timeout:g} s")
+    return learned[-1]
 
 
 def load_truth(store: Path) -> dict[str, list[Part]]:
