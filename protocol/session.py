@@ -27,6 +27,7 @@ import zenoh
 import zenoh.ext as zext
 
 from protocol import cli_flags
+from protocol.bus import poll
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import CommandReply, decode, encode
 from protocol.security import ClientSecurity, client_from_env, security_hint
@@ -194,20 +195,21 @@ def wait_for_peers(session: zenoh.Session, *, settle: float = 0.3, timeout: floa
     of their publishers (zenoh 1.10). Call this before declaring one in a process that
     joins late. Returns how many peers and routers are connected, after ``timeout`` at most.
     """
-    started = time.monotonic()
-    last: frozenset[str] | None = None
-    since = started
-    while True:
-        now = time.monotonic()
+    last: frozenset[str] = frozenset()
+    since = time.monotonic()
+
+    def settled() -> bool:
+        nonlocal last, since
         info = session.info
         current = frozenset(str(z) for z in (*info.peers_zid(), *info.routers_zid()))
+        now = time.monotonic()
         if current != last:
             last, since = current, now
-        elif current and now - since >= settle:
-            return len(current)
-        if now - started >= timeout:
-            return len(current)
-        time.sleep(0.02)
+            return False
+        return bool(current) and now - since >= settle
+
+    poll(settled, timeout, interval=0.02)
+    return len(last)
 
 
 def fetch_history(
