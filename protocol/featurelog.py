@@ -3,6 +3,11 @@
 Line 1 is a :class:`FeatureLogHeader` (robot, demonstration, rate, feature specs);
 every other line is a :class:`FeatureFrame` whose ``values`` name only features from
 the header. The feature service writes these; ``apprentice segment`` reads them.
+
+A value is a finite number within +-1e9 or ``null`` (no reading: for distances, nothing
+within reach); frame times are seconds, finite, within 0..1e9 and increasing. A line
+is at most 1 MiB of JSON nested at most 32 deep. A line that breaks any of these is an
+error naming its line number.
 """
 
 from __future__ import annotations
