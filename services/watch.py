@@ -35,6 +35,7 @@ import zenoh.ext as zext
 from protocol import keys
 from protocol.bus import Inbox, Throttle, payload_of
 from protocol.errors import ApprenticeError, ProtocolError
+from protocol.events import MEMORY, Event, EventId, EventLedger, conflict_text, event_id
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     Boundary,
@@ -59,9 +60,6 @@ from services.logs import add_log_level_argument, setup_logging
 from services.segmenter import methods
 
 log = logging.getLogger("apprentice.watch")
-
-
-Event = Boundary | DemoStarted | DemoEnded | DemoSummary
 
 
 class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
@@ -90,14 +88,6 @@ class WatchConfig:
             raise ApprenticeError(
                 f"--timeout must be a positive number of seconds, got {self.timeout}"
             )
-
-
-def event_id(event: Event) -> tuple[str, str, str]:
-    """What makes an event unique: (robot, demo, ``boundary <index>`` or the event kind)."""
-    if isinstance(event, Boundary):
-        return event.robot, event.demo, f"boundary {event.index}"
-    kind = {DemoStarted: "started", DemoEnded: "ended", DemoSummary: "summary"}[type(event)]
-    return event.robot, event.demo, kind
 
 
 def format_event(event: Event) -> list[str]:
@@ -186,8 +176,6 @@ def run(
             subscriber.undeclare()
 
 
-#: Distinct events whose content the watcher remembers, to tell duplicates from conflicts.
-MEMORY = 100_000
 #: The history burst is over once no event came for HISTORY_QUIET s (or after HISTORY_MAX).
 HISTORY_QUIET, HISTORY_MAX = 0.3, 2.0
 _KIND_ORDER = {DemoStarted: 0, Boundary: 1, DemoEnded: 2, DemoSummary: 3}
@@ -221,18 +209,17 @@ class _Printer:
         self._err = err or sys.stderr
         self._refetch = refetch
         self._refetched: set[tuple[str, str]] = set()
-        self.seen: dict[tuple[str, str, str], bytes] = {}
+        self.seen = EventLedger(MEMORY)  # to tell duplicates from conflicts
         self.boundaries = 0
-        self.conflicts: list[tuple[str, str, str]] = []
+        self.conflicts: list[EventId] = []
 
     def event(self, event: Event, now: float = 0.0) -> None:
         """Print ``event`` unless it was printed before; report it if it contradicts that."""
-        key = event_id(event)
-        content = encode(event)
-        first = self.seen.get(key)
-        if first is not None:
-            if first != content:
-                self._conflict(key, first, content)
+        verdict = self.seen.judge(event)
+        if verdict == "conflict":
+            key = event_id(event)
+            self._conflict(key, self.seen.first(key) or b"", encode(event))
+        if verdict != "new":
             return
         if isinstance(event, Boundary):
             self._fill_gap(event)
@@ -241,13 +228,11 @@ class _Printer:
     def release(self, now: float) -> None:
         """Nothing is held any more (kept for the loop's sake)."""
 
-    def _conflict(self, key: tuple[str, str, str], first: bytes, other: bytes) -> None:
+    def _conflict(self, key: EventId, first: bytes, other: bytes) -> None:
         self.conflicts.append(key)
-        robot, demo, what = key
         print(
-            f"apprentice watch: warning: CONFLICT: {what} of {robot} {demo} came twice with "
-            f"different content (two segmenters for one robot?): kept {first.decode()}, "
-            f"other {other.decode()}",
+            f"apprentice watch: warning: CONFLICT: {conflict_text(key)}: kept "
+            f"{first.decode()}, other {other.decode()}",
             file=self._err,
             flush=True,
         )
@@ -276,12 +261,8 @@ class _Printer:
             self._print(b)
 
     def _print(self, event: Event) -> None:
-        key = event_id(event)
-        if key in self.seen:
+        if not self.seen.record(event):
             return
-        if len(self.seen) >= MEMORY:
-            self.seen.pop(next(iter(self.seen)))
-        self.seen[key] = encode(event)
         self.boundaries += isinstance(event, Boundary)
         if self._config.json:
             print(json.dumps(to_builtins(event), separators=(",", ":")), file=self._out, flush=True)
