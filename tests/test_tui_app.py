@@ -313,13 +313,13 @@ def test_boundaries_from_history_and_live_are_logged_once_then_summarised(
 
     async def script(pilot: Any, app: ApprenticeConsole) -> None:
         log = app.query_one(BoundaryLog)
-        await until(pilot, lambda: len(log.seen) >= 4, "the history")  # started + 3
+        await until(pilot, lambda: len(log.ledger) >= 4, "the history")  # started + 3
         # No robot here: let its notice come first, so it cannot cover the summary's line.
         await until(pilot, lambda: "not running" in message(app), "the missing-robot notice")
         assert app.recording == "demo-7"
         peer.publish(peer.boundaries, boundary(2))  # a duplicate
         peer.publish(peer.boundaries, boundary(4))
-        await until(pilot, lambda: ("demo-7", 4) in log.seen, "the live boundary")
+        await until(pilot, lambda: ("r1", "demo-7", "boundary 4") in log.ledger, "live")
         summary = DemoSummary(
             robot="r1",
             demo="demo-7",

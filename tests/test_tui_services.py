@@ -215,3 +215,62 @@ def test_a_short_demonstration_logs_a_boundary_and_its_summary(
         assert app.recording is None
 
     run_console(console_session, script)
+
+
+def test_a_second_segmenter_shows_red_and_its_boundaries_conflict_until_it_stops(
+    console_session: zenoh.Session, peers: Callable[[], zenoh.Session]
+) -> None:
+    # Two segmenters with different parameters once published conflicting boundaries
+    # and nobody noticed. A '*' segmenter claims r1 without checking when r1's frames
+    # reach it (it cannot know every robot in advance), so both serve r1: a real race.
+    from services.segmenter.methods import METHODS
+
+    stop = threading.Event()
+    rival = threading.Thread(
+        target=segmenter_service.run,
+        args=(
+            peers(),
+            segmenter_service.SegmenterConfig(
+                robot="*", params=METHODS["paper"].params, end_grace=0.5
+            ),
+            stop,
+        ),
+    )
+
+    def status(app: ApprenticeConsole) -> str:
+        return screen_text(app).splitlines()[0]
+
+    async def script(pilot: Any, app: ApprenticeConsole) -> None:
+        map_view = await ready(pilot, app)
+        assert "⚠" not in status(app)
+        rival.start()
+        await pilot.press("t")
+        await until(pilot, lambda: app.recording, "the demonstration to start")
+        for where in ("3.8 1.8", "7.4 1.8", "7.4 6.2"):
+            await pilot.press("g", *where, "enter")
+        await until(pilot, lambda: "⚠ 2 segmenters" in status(app), "the second segmenter")
+
+        def done() -> bool:
+            s = map_view.state
+            assert s is not None
+            return s.pose.y > 5.8 and s.nav == "idle" and not s.tasks_pending
+
+        await until(pilot, done, "the scripted drive", timeout=60)
+        await pilot.press("t")
+        log = app.query_one(BoundaryLog)
+        # Their summaries name different methods: the same event, different content.
+        summary = "⚠ CONFLICT: summary of"
+        await until(pilot, lambda: any(e.startswith(summary) for e in log.entries), "conflict")
+        assert len(log.summarised) == 1  # one shown, the other flagged, not merged
+        stop.set()
+        rival.join(timeout=20)
+        await until(pilot, lambda: "⚠" not in status(app), "the flag to clear")
+        assert "segmenter●" in status(app)  # the first one is still up
+
+    try:
+        run_console(console_session, script)
+    finally:
+        stop.set()
+        if rival.is_alive():
+            rival.join(timeout=20)
+    assert not rival.is_alive()

@@ -21,6 +21,7 @@ from textual.worker import get_current_worker
 
 from protocol.boxes import box_name
 from protocol.errors import ApprenticeError
+from protocol.events import Event, conflict_text, event_id
 from protocol.messages import (
     DemoCommand,
     DemoEnded,
@@ -128,6 +129,7 @@ class ApprenticeConsole(App[None]):
             lambda service: start_hint(config.robot, config.zenoh, service),
         )
         self._gone: set[str] = set()  # services that went away and have not come back
+        self._writers: dict[str, frozenset[str]] = {}  # who writes the robot's keys
         self._robot_alive = threading.Event()
         self._leaving = threading.Event()
         self._last_state: RobotState | None = None
@@ -199,6 +201,28 @@ class ApprenticeConsole(App[None]):
         meters = self.part(FeatureMeters)
         if snap.frame is not None and snap.frame is not meters.frame:
             meters.frame = snap.frame
+        writers = self.bus.writers()
+        if writers != self._writers:
+            self.writers_changed(writers)
+
+    def writers_changed(self, writers: dict[str, frozenset[str]]) -> None:
+        """Two robots or two segmenters for this robot id: say so loudly, until one goes."""
+        before, self._writers = self._writers, writers
+        robot = self.config.robot
+        self.part(StatusBar).doubled = tuple(
+            (service, len(zids)) for service, zids in writers.items() if len(zids) > 1
+        )
+        for service, zids in writers.items():
+            was = len(before.get(service, ()))
+            if len(zids) > 1 and len(zids) != was:
+                sessions = ", ".join(sorted(zid[:8] for zid in zids))
+                self.refused(
+                    f"{len(zids)} {service} services for robot '{robot}' are on the bus: "
+                    f"both act on its keys; stop one (sessions {sessions})",
+                    title="Conflict",
+                )
+            elif len(zids) <= 1 < was:
+                self.say(f"only one {service} for robot '{robot}' again", important=True)
 
     # --- presence and the map -----------------------------------------------------------
 
@@ -217,19 +241,22 @@ class ApprenticeConsole(App[None]):
             self._gone.add(event.service)
         if event.service != "robot":
             if was and not event.alive and event.service in {"features", "segmenter"}:
-                self.say(f"the {event.service} service went away: waiting for it", "warning")
+                self.presence(f"the {event.service} service went away: waiting for it", "warning")
             elif came_back:
-                self.say(f"the {event.service} service is back")
+                self.presence(f"the {event.service} service is back")
             return
         if event.alive:
             self._robot_alive.set()
+            if came_back:
+                self.presence(f"robot '{self.config.robot}' is back; loading its map...")
+            elif not was:
+                self.say(f"robot '{self.config.robot}' is up; loading its map...")
             if not was:
-                back = "is back" if came_back else "is up"
-                self.say(f"robot '{self.config.robot}' {back}; loading its map...")
                 self.fetch_map()
         else:
             self._robot_alive.clear()
-            self.say(f"robot '{self.config.robot}' went away: waiting for it to return", "warning")
+            text = f"robot '{self.config.robot}' went away: waiting for it to return"
+            self.presence(text, "warning")
 
     def _report_missing_robot(self) -> None:
         if "robot" not in self.services:
@@ -280,7 +307,7 @@ class ApprenticeConsole(App[None]):
         """A demonstration started, ended or was summarised."""
         demo = event.event
         log = self.part(BoundaryLog)
-        if not log.add_event(demo):
+        if not self.logged(demo):
             return
         if isinstance(demo, DemoStarted):
             self.set_recording(demo.demo)
@@ -302,11 +329,19 @@ class ApprenticeConsole(App[None]):
     def on_boundary_received(self, event: BoundaryReceived) -> None:
         """Log a new boundary and mark it on the map where the robot was."""
         boundary = event.boundary
-        if not self.part(BoundaryLog).add_boundary(boundary):
+        if not self.logged(boundary):
             return
         self.part(MapView).mark_boundary(boundary.index, boundary.t)
         features = ", ".join(boundary.features)
         self.say(f"boundary #{boundary.index} at {boundary.t:.1f} s ({features})")
+
+    def logged(self, event: Event) -> bool:
+        """Log ``event`` once; True when it is new. One that contradicts an event logged
+        before (two segmenters for this robot) is reported loudly, not merged."""
+        verdict = self.part(BoundaryLog).add(event)
+        if verdict == "conflict":
+            self.refused(f"CONFLICT: {conflict_text(event_id(event))}", title="Conflict")
+        return verdict == "new"
 
     def report_task(self, task: TaskStatus) -> None:
         """Say how a take or put goes; a failed one loudly, with why."""
@@ -333,14 +368,23 @@ class ApprenticeConsole(App[None]):
         self.part(DemoPanel).recording = demo
         self.part(StatusBar).recording = demo
 
-    def say(self, text: str, severity: str = "information", *, mine: bool = False) -> None:
+    def say(
+        self,
+        text: str,
+        severity: str = "information",
+        *,
+        mine: bool = False,
+        important: bool = False,
+    ) -> None:
         """Put ``text`` on the message line. Background news does not hide a fresh
-        refusal; answers to the teacher's own action (``mine``) always show."""
-        line = self.part(MessageLine)
-        if mine:
-            line.show(text, severity, force=True)
-        else:
-            line.show(text, severity)
+        refusal or ``important`` news (a presence change); answers to the teacher's own
+        action (``mine``) and newer important news always show."""
+        self.part(MessageLine).show(text, severity, force=mine, important=important)
+
+    def presence(self, text: str, severity: str = "information") -> None:
+        """A service went away or came back: on the message line, where neither an older
+        refusal nor newer news hides it while it is fresh (see :class:`MessageLine`)."""
+        self.say(text, severity, important=True)
 
     def part(self, kind: type[W]) -> W:
         """The console's widget of type ``kind``, even while a dialog is on top or the
@@ -361,7 +405,8 @@ class ApprenticeConsole(App[None]):
         self.say(f"{outcome.label}: sent...", mine=True)
 
     def refused(self, reason: str, title: str = "Not sent") -> None:
-        """Show a refusal where the teacher is looking: message line and a notification."""
+        """Show a refusal (or a failure, a conflict) where the teacher is looking: red on
+        the message line, and a notification."""
         self.say(reason, "error")
         self.notify(reason, title=title, severity="error", timeout=6)
 

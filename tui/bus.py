@@ -22,6 +22,7 @@ import zenoh
 import zenoh.ext
 
 from protocol import keys
+from protocol.bus import WriterGuard
 from protocol.errors import ApprenticeError, KeyError_, ProtocolError
 from protocol.messages import (
     Boundary,
@@ -51,6 +52,9 @@ log = logging.getLogger("apprentice.console")
 
 #: How often the same kind of bus problem may be reported to the teacher, seconds.
 PROBLEM_INTERVAL = 5.0
+
+#: Services that must have one writer per robot (they hold a ``writer_key`` token each).
+WRITERS = ("robot", "segmenter")
 
 
 @dataclass
@@ -88,6 +92,7 @@ class ConsoleBus:
         self._problems: dict[str, float] = {}
         self._commands: queue.Queue[tuple[str, Any, str] | None] = queue.Queue()
         self._sender: threading.Thread | None = None
+        self._writers: dict[str, WriterGuard] = {}
 
     # --- lifecycle ------------------------------------------------------------------------
 
@@ -117,6 +122,11 @@ class ConsoleBus:
             )
             self._declared.append(sub)
             self._declared.append(sub.sample_miss_listener(self._miss_reporter(key)))
+        # The console writes nothing of the robot's: it never claims, it only watches who
+        # does. The alive tokens cannot tell two robots apart (Zenoh merges equal tokens:
+        # one PUT for two), the writer tokens carry each writer's session id.
+        for service in WRITERS:
+            self._writers[service] = WriterGuard(s, robot, service, log)
         self._sender = threading.Thread(
             target=self._send_loop, name="apprentice-console-commands", daemon=True
         )
@@ -131,6 +141,12 @@ class ConsoleBus:
             except zenoh.ZError as exc:  # the session may already be closing
                 log.debug("undeclare failed: %s", exc)
         self._declared.clear()
+        for guard in self._writers.values():
+            try:
+                guard.close()
+            except zenoh.ZError as exc:
+                log.debug("undeclare failed: %s", exc)
+        self._writers.clear()
         if self._sender is not None:
             # A request in flight ends within command_timeout; the thread is a daemon,
             # so quitting the console never waits on a robot that stopped answering.
@@ -145,6 +161,16 @@ class ConsoleBus:
             snap = self._latest
             self._latest = Snapshot(state=snap.state, frame=snap.frame)
         return snap
+
+    def writers(self) -> dict[str, frozenset[str]]:
+        """The sessions (zids) that write this robot's keys now, per service of
+        :data:`WRITERS`; more than one is a conflict."""
+        # The guards update ``others`` on Zenoh's threads; copying a set is one C call
+        # under the GIL, so the copy is consistent.
+        return {
+            service: frozenset(guard.others.get(self.robot, ()))
+            for service, guard in self._writers.items()
+        }
 
     # --- commands -------------------------------------------------------------------------
 

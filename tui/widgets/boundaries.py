@@ -6,7 +6,8 @@ from rich.text import Text
 from textual import events
 from textual.widgets import RichLog
 
-from protocol.messages import Boundary, DemoEnded, DemoStarted, DemoSummary
+from protocol.events import Event, EventId, EventLedger, Verdict, event_id
+from protocol.messages import Boundary, DemoStarted, DemoSummary
 from services.segmenter import methods
 
 
@@ -45,7 +46,8 @@ def summary_text(summary: DemoSummary) -> Text:
 
 
 class BoundaryLog(RichLog):
-    """A scrolling log; a boundary heard twice (history and live) is shown once."""
+    """A scrolling log; a boundary heard twice (history and live) is shown once, one heard
+    twice with different content is flagged as a conflict."""
 
     DEFAULT_CSS = """
     BoundaryLog { height: 1fr; min-height: 3; background: $surface; }
@@ -55,7 +57,8 @@ class BoundaryLog(RichLog):
         super().__init__(
             id=id, classes=classes, wrap=True, markup=False, auto_scroll=True, min_width=20
         )
-        self.seen: set[tuple[str, int]] = set()
+        self.ledger = EventLedger()  # every event logged, to tell duplicates from conflicts
+        self.conflicts: set[EventId] = set()
         self.summarised: set[str] = set()
         self.entries: list[str] = []
         self._texts: list[Text] = []
@@ -74,33 +77,36 @@ class BoundaryLog(RichLog):
             for text in self._texts:
                 self.write(text)
 
-    def add_boundary(self, boundary: Boundary) -> bool:
-        """Log ``boundary`` unless it was logged already; True when it is new."""
-        key = (boundary.demo, boundary.index)
-        if key in self.seen:
-            return False
-        self.seen.add(key)
-        self._add(boundary_text(boundary))
-        return True
+    def add(self, event: Event) -> Verdict:
+        """Log a boundary or demonstration event once.
 
-    def add_event(self, event: DemoStarted | DemoEnded | DemoSummary) -> bool:
-        """Log a demonstration event once; True when it is new."""
-        key = (event.demo, -1 if isinstance(event, DemoStarted) else -2)
-        if isinstance(event, DemoSummary):
-            if event.demo in self.summarised:
-                return False
+        Returns ``"new"`` when it was logged, ``"duplicate"`` when it was heard before
+        (history and live), ``"conflict"`` the first time an event of the same id came
+        with other content (two segmenters for one robot): that is noted in red, once
+        per event, and never merged into what is shown.
+        """
+        verdict = self.ledger.judge(event)
+        if verdict == "conflict":
+            key = event_id(event)
+            if key in self.conflicts:
+                return "duplicate"
+            self.conflicts.add(key)
+            self._add(Text(f"⚠ CONFLICT: {key[2]} of {key[1]} came twice, different", "bold red1"))
+            return verdict
+        if verdict == "duplicate":
+            return verdict
+        self.ledger.record(event)
+        if isinstance(event, Boundary):
+            self._add(boundary_text(event))
+        elif isinstance(event, DemoSummary):
             self.summarised.add(event.demo)
             self._add(summary_text(event))
-            return True
-        if key in self.seen:
-            return False
-        self.seen.add(key)
-        if isinstance(event, DemoStarted):
+        elif isinstance(event, DemoStarted):
             names = " ".join(spec.name for spec in event.features)
             self._add(Text(f"▶ {event.demo} started {event.t:.1f}s: {names}", style="bold"))
         else:
             self._add(Text(f"■ {event.demo} ended {event.t:.1f}s, {event.frames} frames", "bold"))
-        return True
+        return verdict
 
     def add_note(self, text: str, style: str = "dim") -> None:
         """Log a line of the console's own (e.g. a refused demo command)."""

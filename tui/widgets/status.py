@@ -13,8 +13,9 @@ from protocol.messages import RobotState
 #: Services the teacher needs; others (the mirror) show only while they are up.
 REQUIRED = ("robot", "features", "segmenter")
 
-#: A refusal stays on the message line at least this long (seconds) against other news,
-#: so a boundary arriving a moment later does not hide why a click failed.
+#: A refusal or a presence change stays on the message line at least this long (seconds)
+#: against other news, so a boundary arriving a moment later does not hide why a click
+#: failed or that a service went away.
 STICKY_SECONDS = 6.0
 
 
@@ -35,6 +36,8 @@ class StatusBar(Widget):
 
     robot: reactive[str] = reactive("r1")
     services: reactive[frozenset[str]] = reactive(frozenset())
+    #: Services with more than one writer for this robot, and how many (a conflict).
+    doubled: reactive[tuple[tuple[str, int], ...]] = reactive(())
     state: reactive[RobotState | None] = reactive(None)
     recording: reactive[str | None] = reactive(None)
     replace_mode: reactive[bool] = reactive(False)
@@ -51,6 +54,8 @@ class StatusBar(Widget):
 
     def _line(self, *, compact: bool) -> Text:
         text = Text(f" {self.robot} ", style="bold reverse")
+        for name, count in self.doubled:  # first: a conflict must never be cut off
+            text.append(f" ⚠ {count} {name}s ", style="bold white on red1")
         names = (*REQUIRED, *sorted(self.services - set(REQUIRED) - {"console"}))
         up = [name for name in names if name in self.services]
         for name in names:
@@ -77,7 +82,8 @@ class StatusBar(Widget):
 
 
 class MessageLine(Widget):
-    """The last thing the teacher should read: a refusal in red, an answer in plain."""
+    """The last thing the teacher should read: a refusal in red, an answer in plain, and
+    a presence change that nothing hides while it is fresh."""
 
     DEFAULT_CSS = """
     MessageLine { height: 1; background: $boost; }
@@ -85,24 +91,54 @@ class MessageLine(Widget):
 
     message: reactive[str] = reactive("")
     severity: reactive[str] = reactive("information")
+    #: A fresh presence change that newer news displaced: still shown, in front.
+    notice: reactive[tuple[str, str] | None] = reactive(None)
 
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)
-        self._shown_at = -STICKY_SECONDS
+        self._shown_at = self._notice_at = -STICKY_SECONDS
+        self._sticky = self._important = False
 
-    def show(self, message: str, severity: str = "information", *, force: bool = False) -> bool:
-        """Show ``message`` (``severity``: information, warning or error) unless a graver
-        one is still fresh and this is not ``force``d; True when it was shown."""
+    def show(
+        self,
+        message: str,
+        severity: str = "information",
+        *,
+        force: bool = False,
+        important: bool = False,
+    ) -> bool:
+        """Show ``message`` (``severity``: information, warning or error); True if shown.
+
+        An error or an ``important`` message (a presence change) is sticky: for
+        :data:`STICKY_SECONDS` other news does not replace it, except another sticky one
+        (the newest wins) or a ``force``d one (the answer to the teacher's own action).
+        An important message that is replaced while fresh stays in front of the newer
+        one as the :attr:`notice`, so a presence change is never hidden; a newer
+        important message takes its place.
+        """
         now = time.monotonic()
+        sticky = important or severity == "error"
         fresh = now - self._shown_at < STICKY_SECONDS
-        if not force and fresh and self.severity == "error" and severity != "error":
+        if fresh and self._sticky and not (force or sticky):
             return False
+        if important:
+            self.notice = None
+        elif fresh and self._important:
+            self.notice, self._notice_at = (self.message, self.severity), self._shown_at
+        elif now - self._notice_at >= STICKY_SECONDS:
+            self.notice = None
         self.message, self.severity = message, severity
-        self._shown_at = now
+        self._shown_at, self._sticky, self._important = now, sticky, important
         return True
 
     def render(self) -> Text:
-        """The message with a marker for its severity."""
-        style = {"error": "bold red1", "warning": "yellow1"}.get(self.severity, "")
-        mark = {"error": "✗ ", "warning": "! "}.get(self.severity, "")
-        return Text(f" {mark}{self.message}", style=style, no_wrap=True, overflow="ellipsis")
+        """The notice (if any), then the message, each with a marker for its severity."""
+        parts = [self.notice] if self.notice else []
+        parts.append((self.message, self.severity))
+        text = Text(no_wrap=True, overflow="ellipsis")
+        for i, (message, severity) in enumerate(parts):
+            style = {"error": "bold red1", "warning": "yellow1"}.get(severity, "")
+            mark = {"error": "✗ ", "warning": "! "}.get(severity, "")
+            text.append(" │ " if i else " ", style="dim")
+            text.append(f"{mark}{message}", style=style)
+        return text
