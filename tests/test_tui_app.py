@@ -463,6 +463,7 @@ def test_hints_name_the_bus_the_console_joined_and_went_away_clears(
         await until(pilot, lambda: "segmenter service is back" in message(app), "back")
         assert "went away" not in screen_text(app)
         token.undeclare()
+        await until(pilot, lambda: "segmenter service went away" in message(app), "went away")
         await pilot.press("c")
         assert "apprentice robot --robot r1 --connect tcp/127.0.0.1:7447 --no-multicast" in message(
             app

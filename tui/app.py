@@ -20,7 +20,6 @@ from textual.widgets import Footer
 from textual.worker import get_current_worker
 
 from protocol.boxes import box_name
-from protocol.errors import ApprenticeError
 from protocol.events import Event, conflict_text, event_id
 from protocol.messages import (
     DemoCommand,
@@ -48,6 +47,7 @@ from tui.messages import (
     ServiceChanged,
     SpecsReceived,
     WaypointPicked,
+    WritersChanged,
 )
 from tui.teaching import Outcome, Refuse, Teaching
 from tui.widgets.boundaries import BoundaryLog, method_text
@@ -76,6 +76,9 @@ RIGHT_MIN = 34
 
 #: Seconds after start before a missing robot is reported (liveliness history is quick).
 ROBOT_GRACE = 1.5
+
+#: Unanswered map requests between two notices that the console is still asking.
+MAP_PATIENCE = 5
 
 CSS = """
 #body { height: 1fr; }
@@ -201,12 +204,12 @@ class ApprenticeConsole(App[None]):
         meters = self.part(FeatureMeters)
         if snap.frame is not None and snap.frame is not meters.frame:
             meters.frame = snap.frame
-        writers = self.bus.writers()
-        if writers != self._writers:
-            self.writers_changed(writers)
 
-    def writers_changed(self, writers: dict[str, frozenset[str]]) -> None:
+    def on_writers_changed(self, event: WritersChanged) -> None:
         """Two robots or two segmenters for this robot id: say so loudly, until one goes."""
+        writers = self.bus.writers()
+        if writers == self._writers:
+            return  # several changes came at once: the first message showed them all
         before, self._writers = self._writers, writers
         robot = self.config.robot
         self.part(StatusBar).doubled = tuple(
@@ -272,17 +275,26 @@ class ApprenticeConsole(App[None]):
     def fetch_map(self) -> None:
         """Ask the robot for its map until it answers or goes away (in a thread)."""
         worker = get_current_worker()
-        while not worker.is_cancelled and self._robot_alive.is_set():
-            try:
-                world = self.bus.fetch_map(timeout=min(self.config.command_timeout, 2.0))
-            except (ApprenticeError, zenoh.ZError) as exc:
+        robot = self.config.robot
+
+        def missed(attempt: int) -> None:
+            if attempt % MAP_PATIENCE == 0:  # the log has why (throttled)
+                text = f"robot '{robot}' has not sent its map after {attempt} tries: still asking"
+                self.post_message(BusProblem(text))
+
+        try:
+            world = self.bus.wait_for_map(
+                retry=self.config.map_retry,
+                stop=self._leaving,
+                keep_asking=lambda: not worker.is_cancelled and self._robot_alive.is_set(),
+                on_miss=missed,
+            )
+        except zenoh.ZError as exc:  # the session is closing
+            if not self._leaving.is_set():
                 self.post_message(BusProblem(f"map: {exc}"))
-                world = None
-            if world is not None:
-                self.post_message(MapReceived(world))
-                return
-            if self._leaving.wait(self.config.map_retry):
-                return
+            return
+        if world is not None:
+            self.post_message(MapReceived(world))
 
     def on_map_received(self, event: MapReceived) -> None:
         """Show the world the robot lives in."""

@@ -16,14 +16,16 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import Any
 
 import zenoh
 import zenoh.ext
 
+from protocol import bus as kit
 from protocol import keys
-from protocol.bus import WriterGuard
-from protocol.errors import ApprenticeError, KeyError_, ProtocolError
+from protocol.bus import Presence, Throttle, service_name
+from protocol.errors import ProtocolError
 from protocol.messages import (
     Boundary,
     CommandReply,
@@ -46,6 +48,7 @@ from tui.messages import (
     DemoEventReceived,
     ServiceChanged,
     SpecsReceived,
+    WritersChanged,
 )
 
 log = logging.getLogger("apprentice.console")
@@ -92,7 +95,9 @@ class ConsoleBus:
         self._problems: dict[str, float] = {}
         self._commands: queue.Queue[tuple[str, Any, str] | None] = queue.Queue()
         self._sender: threading.Thread | None = None
-        self._writers: dict[str, WriterGuard] = {}
+        self._watchers: list[Presence] = []
+        self._writers: dict[str, Presence] = {}
+        self._throttle = Throttle(log)
 
     # --- lifecycle ------------------------------------------------------------------------
 
@@ -100,9 +105,12 @@ class ConsoleBus:
         """Declare the liveliness token, subscribers, and start the command thread."""
         s, robot = self.session, self.robot
         self._declared.append(s.liveliness().declare_token(keys.alive_key(robot, "console")))
-        self._declared.append(
-            s.liveliness().declare_subscriber(
-                keys.alive_key(robot, "*"), self._on_alive, history=True
+        self._watchers.append(
+            Presence(
+                s,
+                keys.alive_key(robot, "*"),
+                parse=service_name,
+                on_change=self._on_service,
             )
         )
         self._declared.append(s.declare_subscriber(keys.state_key(robot), self._on_state))
@@ -122,11 +130,17 @@ class ConsoleBus:
             )
             self._declared.append(sub)
             self._declared.append(sub.sample_miss_listener(self._miss_reporter(key)))
-        # The console writes nothing of the robot's: it never claims, it only watches who
-        # does. The alive tokens cannot tell two robots apart (Zenoh merges equal tokens:
-        # one PUT for two), the writer tokens carry each writer's session id.
+        # Who writes the robot's keys: the alive tokens cannot tell two robots apart
+        # (Zenoh merges equal tokens: one PUT for two), the writer tokens carry each
+        # writer's session id. The console claims nothing, it only watches.
         for service in WRITERS:
-            self._writers[service] = WriterGuard(s, robot, service, log)
+            self._writers[service] = Presence(
+                s,
+                keys.writer_key(robot, service),
+                parse=_writer_session,
+                on_change=partial(self._on_writer, service),
+            )
+        self._watchers += self._writers.values()
         self._sender = threading.Thread(
             target=self._send_loop, name="apprentice-console-commands", daemon=True
         )
@@ -141,11 +155,9 @@ class ConsoleBus:
             except zenoh.ZError as exc:  # the session may already be closing
                 log.debug("undeclare failed: %s", exc)
         self._declared.clear()
-        for guard in self._writers.values():
-            try:
-                guard.close()
-            except zenoh.ZError as exc:
-                log.debug("undeclare failed: %s", exc)
+        for watcher in self._watchers:
+            watcher.close()
+        self._watchers.clear()
         self._writers.clear()
         if self._sender is not None:
             # A request in flight ends within command_timeout; the thread is a daemon,
@@ -165,12 +177,7 @@ class ConsoleBus:
     def writers(self) -> dict[str, frozenset[str]]:
         """The sessions (zids) that write this robot's keys now, per service of
         :data:`WRITERS`; more than one is a conflict."""
-        # The guards update ``others`` on Zenoh's threads; copying a set is one C call
-        # under the GIL, so the copy is consistent.
-        return {
-            service: frozenset(guard.others.get(self.robot, ()))
-            for service, guard in self._writers.items()
-        }
+        return {service: watcher.alive() for service, watcher in self._writers.items()}
 
     # --- commands -------------------------------------------------------------------------
 
@@ -179,19 +186,38 @@ class ConsoleBus:
         :class:`CommandAnswered` with ``label`` (how the teacher would name it)."""
         self._commands.put((keys.cmd_key(self.robot, command_name), command, label))
 
-    def fetch_map(self, timeout: float) -> WorldMap | None:
-        """Ask the robot for its map (blocking: call from a worker thread).
+    def wait_for_map(
+        self,
+        *,
+        retry: float,
+        stop: threading.Event,
+        keep_asking: Callable[[], bool],
+        on_miss: Callable[[int], None],
+    ) -> WorldMap | None:
+        """Ask the robot for its map every ``retry`` s until it answers (blocking: call
+        from a worker thread); ``None`` once ``stop`` is set or ``keep_asking()`` is false.
 
-        Returns ``None`` when nobody answered; raises :class:`ApprenticeError` when the
-        robot answered with an error or a payload that is not a map.
+        A reply that is an error, does not decode or names another robot is skipped (with
+        a throttled warning in the log), so a rogue reply cannot win by being first.
         """
-        replies = self.session.get(keys.map_key(self.robot), timeout=timeout)
-        for reply in replies:
-            if reply.ok is None:
-                text = reply.err.payload.to_string() if reply.err is not None else "?"
-                raise ApprenticeError(f"the robot refused its map: {text}")
-            return decode(reply.ok.payload.to_bytes(), WorldMap)
-        return None
+
+        def check() -> None:
+            if not keep_asking():
+                raise _GaveUp
+
+        try:
+            return kit.wait_for_map(
+                self.session,
+                self.robot,
+                retry=retry,
+                query_timeout=min(self.command_timeout, 2.0),
+                stop=stop,
+                check=check,
+                on_miss=on_miss,
+                throttle=self._throttle,
+            )
+        except _GaveUp:
+            return None
 
     def _send_loop(self) -> None:
         while (item := self._commands.get()) is not None:
@@ -222,12 +248,11 @@ class ConsoleBus:
             self._problems[kind] = now
             self.post(BusProblem(text))
 
-    def _on_alive(self, sample: zenoh.Sample) -> None:
-        try:
-            _, service = keys.parse_alive_key(str(sample.key_expr))
-        except KeyError_:
-            return  # a token of a service this console does not know
-        self.post(ServiceChanged(service, sample.kind == zenoh.SampleKind.PUT))
+    def _on_service(self, service: str, alive: bool) -> None:
+        self.post(ServiceChanged(service, alive))
+
+    def _on_writer(self, service: str, _zid: str, _alive: bool) -> None:
+        self.post(WritersChanged(service))
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         state = self._decode(sample, RobotState)
@@ -266,3 +291,12 @@ class ConsoleBus:
             self._problem("miss:" + key, f"missed {miss.nb} message(s) on {key}")
 
         return report
+
+
+class _GaveUp(Exception):
+    """The map is no longer wanted (the robot went away, the console is leaving)."""
+
+
+def _writer_session(key: str) -> str:
+    """The session id (zid) of a :func:`~protocol.keys.writer_key` token."""
+    return keys.parse_writer_key(key)[2]

@@ -32,6 +32,15 @@ class ServiceChanged(Message):
         self.alive = alive
 
 
+class WritersChanged(Message):
+    """A writer token of ``service`` (robot, segmenter) for this robot came or went:
+    the bus's :meth:`~tui.bus.ConsoleBus.writers` says who writes now."""
+
+    def __init__(self, service: str) -> None:
+        super().__init__()
+        self.service = service
+
+
 class SpecsReceived(Message):
     """The feature service announced its registry and current selection."""
 
