@@ -20,6 +20,7 @@ from test_tui_app import ScriptedPeer, bus, message, run_app, until
 from protocol import keys
 from protocol.bus import WriterGuard
 from protocol.messages import Boundary, DemoStarted
+from protocol.session import JSON
 from tui.app import ApprenticeConsole
 from tui.capture import screen_text
 from tui.widgets import status
@@ -164,3 +165,33 @@ def test_a_presence_change_right_after_a_refusal_is_shown(
         token.undeclare()
 
     run_app(session, script)
+
+
+def test_a_rogue_map_reply_does_not_win_and_a_silent_robot_is_reported(
+    bus: tuple[ScriptedPeer, zenoh.Session], peers: Callable[[], zenoh.Session]
+) -> None:
+    peer, session = bus
+    rogue = peers()
+    answered: list[str] = []
+
+    def rogue_map(query: zenoh.Query) -> None:  # answers first, with junk and an error
+        answered.append(str(query.key_expr))
+        query.reply(query.key_expr, b'{"tag": "map", "robot": [[[[', encoding=JSON)
+        query.reply_err(b"no map here", encoding=JSON)
+
+    queryable = rogue.declare_queryable(keys.map_key("r1"), rogue_map)
+    token = rogue.liveliness().declare_token(keys.alive_key("r1", "robot"))
+
+    async def script(pilot: Any, app: ApprenticeConsole) -> None:
+        # Only the rogue answers: the console keeps asking, and says so now and then.
+        await until(pilot, lambda: "has not sent its map after 5 tries" in message(app), "notice")
+        assert app.query_one(MapView).world is None and len(answered) >= 5
+        peer.serve_robot()  # the real robot: its map is taken, the rogue's skipped
+        await until(pilot, lambda: app.query_one(MapView).world is not None, "the map")
+        assert "test-room" in screen_text(app).splitlines()[1]
+
+    try:
+        run_app(session, script)
+    finally:
+        token.undeclare()
+        queryable.undeclare()
