@@ -181,3 +181,34 @@ def test_gripper_state_reads_in_words() -> None:
         "closed · raised · object.red.1"
     )
     assert describe(None) == "gripper: no data yet"
+
+
+def test_message_line_keeps_refusals_and_presence_changes_in_sight(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from types import SimpleNamespace
+
+    from tui.widgets import status
+
+    now = [100.0]
+    monkeypatch.setattr(status, "time", SimpleNamespace(monotonic=lambda: now[0]))
+    line = status.MessageLine()
+
+    def shown() -> str:
+        return line.render().plain
+
+    assert line.show("waypoint refused: inside an obstacle", "error")
+    now[0] += 1
+    assert not line.show("boundary #1 at 2.0 s")  # background news waits
+    assert line.show("the segmenter service went away", "warning", important=True)
+    assert shown() == " ! the segmenter service went away"  # newest important wins
+    now[0] += 1
+    assert not line.show("boundary #2 at 4.0 s")
+    assert line.show("gripper open: accepted", force=True)  # the teacher's own answer
+    assert shown() == " ! the segmenter service went away │ gripper open: accepted"
+    now[0] += 1
+    assert line.show("the segmenter service is back", important=True)
+    assert shown() == " the segmenter service is back"  # the departure is over
+    now[0] += status.STICKY_SECONDS
+    assert line.show("boundary #3 at 9.0 s")  # stale: news shows again
+    assert line.notice is None and shown() == " boundary #3 at 9.0 s"
