@@ -37,7 +37,11 @@ The map
   •  planned path     +  pending waypoint     ·  path driven so far
   1 2 3  boundaries, where the robot was when each happened
   █  wall     O  obstacle     ×  keyboard cursor
-  ■R1 ■B2  boxes, red / blue: R1 is object.red.1, B2 object.blue.2"""
+  ■R1 ■B2  boxes, red / blue: R1 is object.red.1, B2 object.blue.2
+The status line
+  robot● segmenter○    service up / not running
+  ⚠ 2 segmenters        two serve this robot (or ⚠ 2 robots): stop one; the
+                        log flags their conflicting boundaries in red"""
 
 
 class HelpScreen(ModalScreen[None]):
