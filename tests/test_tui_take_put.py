@@ -93,9 +93,15 @@ def test_take_by_click_and_put_by_name_beside_the_other_box_of_its_colour(
         await pilot.press(*"blue.1", "enter")
         await until(pilot, lambda: "done, put down" in message(app), "the put")
         assert holding(app) is None
-        await until(pilot, lambda: map_view.world and len(map_view.world.objects) == 4, "map")
-        boxes = {b.object_id: (b.x, b.y) for b in map_view.world.objects}  # type: ignore[union-attr]
-        assert math.dist(boxes["blue-2"], boxes["blue-1"]) < 0.5  # beside its partner
+
+        def beside() -> bool:  # the map fetched after the put (not the one before it)
+            world = map_view.world
+            if world is None or len(world.objects) != 4:
+                return False
+            boxes = {b.object_id: (b.x, b.y) for b in world.objects}
+            return math.dist(boxes["blue-2"], boxes["blue-1"]) < 0.5
+
+        await until(pilot, beside, "the map to show blue-2 beside its partner")
 
     run_console(console_session, script)
 
