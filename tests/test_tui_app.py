@@ -107,7 +107,10 @@ class ScriptedPeer:
         self.specs = advanced(keys.feature_specs_key("r1"))
         self.boundaries = advanced(keys.boundaries_key("r1"))
         self.demo = advanced(keys.demo_key("r1"))
-        self.state = session.declare_publisher(keys.state_key("r1"), encoding=JSON)
+        # Blocking: a burst of states faster than the link must not drop the last one.
+        self.state = session.declare_publisher(
+            keys.state_key("r1"), encoding=JSON, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self.frames = session.declare_publisher(keys.features_key("r1"), encoding=JSON)
         self._declared += [self.state, self.frames]
 
