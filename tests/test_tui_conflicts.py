@@ -72,7 +72,9 @@ def test_two_robots_for_the_id_show_red_until_one_goes(peers: Callable[[], zenoh
         await until(pilot, lambda: "⚠ 2 robots" in screen_text(app).splitlines()[0], "the flag")
         assert red_spans(app) == [" ⚠ 2 robots "]
         line = app.part(MessageLine)
-        assert "2 robot services for robot 'r1' are on the bus" in line.message
+        assert line.message.startswith("2 robots serve robot 'r1': stop one (sessions ")
+        row = screen_text(app).splitlines()[-2]
+        assert row.rstrip().endswith(")") and "…" not in row  # all of it fits at 80
         assert line.severity == "error"  # drawn in bold red
         sessions = {str(peer.session.zid())[:8], str(rogue.zid())[:8]}
         assert all(zid in line.message for zid in sessions)

@@ -219,10 +219,10 @@ class ApprenticeConsole(App[None]):
             was = len(before.get(service, ()))
             if len(zids) > 1 and len(zids) != was:
                 sessions = ", ".join(sorted(zid[:8] for zid in zids))
+                # Short enough for one line at 80 columns, sessions included.
                 self.refused(
-                    f"{len(zids)} {service} services for robot '{robot}' are on the bus: "
-                    f"both act on its keys; stop one (sessions {sessions})",
-                    title="Conflict",
+                    f"{len(zids)} {service}s serve robot '{robot}': stop one (sessions {sessions})",
+                    title="Conflict: both act on the robot's keys",
                 )
             elif len(zids) <= 1 < was:
                 self.say(f"only one {service} for robot '{robot}' again", important=True)
