@@ -107,7 +107,10 @@ class ScriptedPeer:
         self.specs = advanced(keys.feature_specs_key("r1"))
         self.boundaries = advanced(keys.boundaries_key("r1"))
         self.demo = advanced(keys.demo_key("r1"))
-        self.state = session.declare_publisher(keys.state_key("r1"), encoding=JSON)
+        # Blocking: a burst of states faster than the link must not drop the last one.
+        self.state = session.declare_publisher(
+            keys.state_key("r1"), encoding=JSON, congestion_control=zenoh.CongestionControl.BLOCK
+        )
         self.frames = session.declare_publisher(keys.features_key("r1"), encoding=JSON)
         self._declared += [self.state, self.frames]
 
@@ -313,13 +316,13 @@ def test_boundaries_from_history_and_live_are_logged_once_then_summarised(
 
     async def script(pilot: Any, app: ApprenticeConsole) -> None:
         log = app.query_one(BoundaryLog)
-        await until(pilot, lambda: len(log.seen) >= 4, "the history")  # started + 3
+        await until(pilot, lambda: len(log.ledger) >= 4, "the history")  # started + 3
         # No robot here: let its notice come first, so it cannot cover the summary's line.
         await until(pilot, lambda: "not running" in message(app), "the missing-robot notice")
         assert app.recording == "demo-7"
         peer.publish(peer.boundaries, boundary(2))  # a duplicate
         peer.publish(peer.boundaries, boundary(4))
-        await until(pilot, lambda: ("demo-7", 4) in log.seen, "the live boundary")
+        await until(pilot, lambda: ("r1", "demo-7", "boundary 4") in log.ledger, "live")
         summary = DemoSummary(
             robot="r1",
             demo="demo-7",
@@ -463,6 +466,7 @@ def test_hints_name_the_bus_the_console_joined_and_went_away_clears(
         await until(pilot, lambda: "segmenter service is back" in message(app), "back")
         assert "went away" not in screen_text(app)
         token.undeclare()
+        await until(pilot, lambda: "segmenter service went away" in message(app), "went away")
         await pilot.press("c")
         assert "apprentice robot --robot r1 --connect tcp/127.0.0.1:7447 --no-multicast" in message(
             app
