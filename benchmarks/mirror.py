@@ -41,81 +41,58 @@ TICKS = 3000
 FEATURES = ("wall.left", "wall.right", "object.red.1", "object.blue.1")
 
 
+def tick_messages(robot: str, i: int, rng: np.random.Generator, demo: str = "d") -> list[Any]:
+    """The messages of tick ``i`` (0.1 s of sim time) of ``robot``, in bus order: two
+    states, a scan, detections and a frame; a candidate every 50 ticks and a boundary
+    of ``demo`` every 200."""
+    out: list[Any] = []
+    t = round(i * 0.1, 6)
+    for half in (0.0, 0.05):
+        pose = Pose2D(x=0.03 * (i + half * 10), y=1.0, theta=0.01 * i)
+        out.append(
+            RobotState(
+                robot=robot, t=round(t + half, 6), pose=pose, v=0.3, omega=0.0,
+                gripper=GripperState(),
+            )
+        )  # fmt: skip
+    ranges = np.clip(2.0 + rng.normal(0, 0.5, 181), 0.1, 8.0).tolist()
+    out.append(
+        Scan(
+            robot=robot, t=t, angle_min=-math.pi / 2, angle_increment=math.pi / 180,
+            range_max=8.0, ranges=ranges,
+        )
+    )  # fmt: skip
+    seen = [
+        Detection(object_id=f"{c}-1", color=c, bearing=0.1, distance=2.0) for c in ("red", "blue")
+    ]
+    out.append(Detections(robot=robot, t=t, objects=seen))
+    values: dict[str, float | None] = {
+        n: float(v) for n, v in zip(FEATURES, rng.uniform(0.5, 4.5, 4), strict=True)
+    }
+    out.append(FeatureFrame(robot=robot, t=t, seq=i, values=values, demo=demo))
+    if i % 50 == 49:
+        out.append(
+            Candidate(robot=robot, demo=demo, feature=FEATURES[i % 4], t=t - 2.0, kind="peak")
+        )
+    if i % 200 == 199:
+        out.append(
+            Boundary(
+                robot=robot, demo=demo, index=i // 200 + 1, t=t - 3.0,
+                features=list(FEATURES[:2]), candidates=[], score=0.5, quorum=2,
+            )
+        )  # fmt: skip
+    return out
+
+
 def payloads() -> list[tuple[type[Any], bytes]]:
     """Encoded messages of TICKS ticks, in the order the bus would bring them."""
     rng = np.random.default_rng(0)
-    out: list[tuple[type[Any], bytes]] = []
     specs = [FeatureSpec(name=n, unit="m", low=0.0, high=5.0) for n in FEATURES]
-    out.append((FeatureSpecs, encode(FeatureSpecs(robot="r1", rate=10.0, selected=specs))))
+    out: list[tuple[type[Any], bytes]] = [
+        (FeatureSpecs, encode(FeatureSpecs(robot="r1", rate=10.0, selected=specs)))
+    ]
     for i in range(TICKS):
-        t = round(i * 0.1, 6)
-        for half in (0.0, 0.05):
-            pose = Pose2D(x=0.03 * (i + half * 10), y=1.0, theta=0.01 * i)
-            state = RobotState(
-                robot="r1",
-                t=round(t + half, 6),
-                pose=pose,
-                v=0.3,
-                omega=0.0,
-                gripper=GripperState(),
-            )
-            out.append((RobotState, encode(state)))
-        ranges = np.clip(2.0 + rng.normal(0, 0.5, 181), 0.1, 8.0).tolist()
-        out.append(
-            (
-                Scan,
-                encode(
-                    Scan(
-                        robot="r1",
-                        t=t,
-                        angle_min=-math.pi / 2,
-                        angle_increment=math.pi / 180,
-                        range_max=8.0,
-                        ranges=ranges,
-                    )
-                ),
-            )
-        )
-        seen = [
-            Detection(object_id=f"{c}-1", color=c, bearing=0.1, distance=2.0)
-            for c in ("red", "blue")
-        ]
-        out.append((Detections, encode(Detections(robot="r1", t=t, objects=seen))))
-        values: dict[str, float | None] = {
-            n: float(v) for n, v in zip(FEATURES, rng.uniform(0.5, 4.5, 4), strict=True)
-        }
-        out.append(
-            (FeatureFrame, encode(FeatureFrame(robot="r1", t=t, seq=i, values=values, demo="d")))
-        )
-        if i % 50 == 49:
-            out.append(
-                (
-                    Candidate,
-                    encode(
-                        Candidate(
-                            robot="r1", demo="d", feature=FEATURES[i % 4], t=t - 2.0, kind="peak"
-                        )
-                    ),
-                )
-            )
-        if i % 200 == 199:
-            out.append(
-                (
-                    Boundary,
-                    encode(
-                        Boundary(
-                            robot="r1",
-                            demo="d",
-                            index=i // 200 + 1,
-                            t=t - 3.0,
-                            features=list(FEATURES[:2]),
-                            candidates=[],
-                            score=0.5,
-                            quorum=2,
-                        )
-                    ),
-                )
-            )
+        out += [(type(m), encode(m)) for m in tick_messages("r1", i, rng)]
     return out
 
 

@@ -29,6 +29,7 @@ from services.mirror.core import Mirror
 from services.mirror.outputs import OutputConfig, Recording, open_recording
 from services.mirror.readback import latest, read_rrd
 from services.mirror.service import MirrorConfig
+from services.robot import translate
 from sim.simulation import Simulation
 from sim.worlds import load
 
@@ -46,15 +47,15 @@ def drive(recording: Recording, seconds: float) -> Mirror:
     sim = Simulation(load("pick-and-place"), seed=3)
     rng = np.random.default_rng(0)
     mirror = Mirror(recording.stream, ("r1",))
-    mirror.handle("r1", sim.map("r1"))
+    mirror.handle("r1", translate.map_message(sim, "r1"))
     route = [Point(x=3.0, y=4.0), Point(x=7.0, y=4.0), Point(x=7.0, y=2.0), Point(x=3.0, y=2.0)]
-    sim.command(WaypointsCommand(action="append", points=route * 3))
+    translate.command(sim, WaypointsCommand(action="append", points=route * 3))
     for tick in range(round(seconds / 0.05)):
         sim.step(2)
-        mirror.handle("r1", sim.state("r1"))
+        mirror.handle("r1", translate.state_message(sim, "r1"))
         if tick % 2:
-            mirror.handle("r1", sim.scan_message("r1"))
-            mirror.handle("r1", sim.detections_message("r1"))
+            mirror.handle("r1", translate.scan_message(sim, "r1"))
+            mirror.handle("r1", translate.detections_message(sim, "r1"))
             values = {"wall.left": float(1.0 + 0.01 * rng.standard_normal())}
             mirror.handle("r1", FeatureFrame(robot="r1", t=sim.t, seq=tick, values=values))
         if tick % 4 == 3:

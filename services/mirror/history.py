@@ -10,8 +10,11 @@ from __future__ import annotations
 
 import bisect
 
-#: Samples kept per history; at 20 Hz this is about 30 minutes of simulation.
-DEFAULT_CAPACITY = 36_000
+#: Samples kept per history: 10 minutes of simulation of the robot's states (20 Hz), 20 of
+#: a feature (10 Hz); a boundary or marker older than that (a late mirror replaying a
+#: long demonstration) is not drawn. With 64 robots of 64 features, this bounds the
+#: histories to a few hundred MB; a few robots of a few features take a few MB.
+DEFAULT_CAPACITY = 12_000
 
 
 class PoseHistory:
