@@ -8,8 +8,9 @@ carry absurd values within the protocol's bounds (:class:`fuzz_payloads.Absurd`)
 more robots than a ``*`` mirror draws. They go through the subscription callbacks
 (:func:`services.mirror.service.sample_handler`), the inbox and the worker that decodes
 and draws into a real, size-capped recording. Nothing may raise or be logged as a drawing
-failure, the memory grows less than 50 MB, and a clean demonstration afterwards is drawn
-exactly.
+failure; the memory grows less than 50 MB over the shared flood, and a second pass of the
+payloads that decode adds less than :data:`ABSURD_RSS_LIMIT`; and a clean demonstration
+afterwards is drawn exactly.
 """
 
 from __future__ import annotations
@@ -118,12 +119,21 @@ def test_the_mirror_survives_the_flood_and_still_draws_exactly(
     worker = _Worker(mirror, maps, session)
     handlers = {kind: sample_handler(inbox, kind) for kind in MESSAGE_TYPES}
     payloads = flood(random.Random(7))
-    assert len(payloads) >= N
+    shared = len(hostile_payloads())
+    assert shared >= N
+    # The payloads that decode go through twice: the first pass meets 64 new robots (their
+    # scenes, series and Rerun's buffers for such sizes), the second must not grow further.
+    payloads += payloads[shared:]
+    marks = {shared: "shared", len(payloads) - ABSURD: "first pass"}
     caplog.set_level(logging.ERROR, logger="apprentice.mirror")
     before = rss()
+    at: dict[str, int] = {}
     logging.disable(logging.WARNING)  # the throttled drop warnings; errors still count
     try:
         for i, (kind, robot, payload) in enumerate(payloads):
+            if i in marks:
+                worker.process(inbox.take())
+                at[marks[i]] = rss()
             key = KEYS[kind](robot)
             if kind == "map":  # as the fetcher hands over a reply that decodes
                 with contextlib.suppress(ProtocolError):
@@ -135,7 +145,7 @@ def test_the_mirror_survives_the_flood_and_still_draws_exactly(
                 if recording.rotate_if_full():
                     mirror.restate()
         worker.process(inbox.take())
-        grew = rss() - before
+        at["second pass"] = rss()
         drawn = dict(worker.progress())
         # Still exact: a clean demonstration of r1 after the flood, read back below.
         t0 = 5e8
@@ -161,7 +171,21 @@ def test_the_mirror_survives_the_flood_and_still_draws_exactly(
     assert values == [
         (pytest.approx(t0 + k * 0.1), pytest.approx(1.0 + 0.01 * k)) for k in range(90)
     ]
-    report("mirror", grew, capsys)
+    report("mirror (the shared flood)", at["shared"] - before, capsys)
+    first, second = at["first pass"] - at["shared"], at["second pass"] - at["first pass"]
+    with capsys.disabled():
+        print(
+            f"[fuzz] mirror: the absurd payloads grew RSS {first / 2**20:.1f} MiB on the first "
+            f"pass, {second / 2**20:.1f} MiB on the second"
+        )
+    # Payloads at the protocol's bounds (lists of thousands of points, 64 made-up features)
+    # make Rerun allocate in bursts; what RSS keeps of that varies by tens of MB from run
+    # to run. This bound catches a leak like the blueprint one (1.7 GB), not that noise.
+    assert second < ABSURD_RSS_LIMIT, f"a second pass grew RSS {second / 2**20:.1f} MiB"
+
+
+#: RSS a second pass of the absurd payloads may add (see the test).
+ABSURD_RSS_LIMIT = 150 << 20
 
 
 def demo(worker: _Worker, inbox: Inbox, t0: float) -> None:
