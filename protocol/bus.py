@@ -433,10 +433,24 @@ class WriterGuard:
             session, keys.writer_key(robot, service), parse=_writer, on_change=self._seen
         )
 
-    def claim(self, robot: str, *, timeout: float = 1.0) -> None:
-        """Refuse (ApprenticeError) if another session writes ``robot``; else claim it."""
+    def claim(self, robot: str, *, timeout: float = 1.0, settle: float = 0.3) -> None:
+        """Refuse (ApprenticeError) if another session writes ``robot``; else claim it.
+
+        Asked right after the session opens, a liveliness query can be answered at once
+        and empty while the router's tables still come in (zenoh 1.10, a peer joining a
+        router), so the watch's history counts too, and a claim that found no other
+        writer waits up to ``settle`` s for one to show up there.
+        """
         key = self._keys.writer_key(robot, self._service)
-        for writer in alive_now(self._session, key, parse=_writer, timeout=timeout):
+        mine = f"{robot}/{self._zid}"
+
+        def others(alive: Iterable[str]) -> list[str]:
+            return [w for w in alive if w.startswith(f"{robot}/") and w != mine]
+
+        writers = others(alive_now(self._session, key, parse=_writer, timeout=timeout))
+        if not writers and self._watch.wait_for(lambda alive: bool(others(alive)), settle):
+            writers = others(self._watch.alive())
+        for writer in writers:
             zid = writer.split("/")[1]
             if zid != self._zid:
                 raise ApprenticeError(

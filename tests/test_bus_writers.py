@@ -14,6 +14,7 @@ from test_segmenter_service_support import segmenter_running, wait_until
 from protocol import keys
 from protocol.bus import WriterGuard
 from protocol.errors import ApprenticeError
+from protocol.session import ZenohOptions, open_session
 from services.robot.config import RobotConfig
 from services.robot.service import run as run_robot
 from services.segmenter.service import SegmenterConfig
@@ -84,3 +85,45 @@ def test_two_writers_that_claim_at_once_both_warn_loudly(
     finally:
         a.close()
         b.close()
+
+
+def test_a_second_segmenter_joining_a_router_just_opened_refuses_to_start(
+    zenoh_endpoint: str,
+) -> None:
+    """Against ``up``'s router a freshly opened peer's first liveliness query came back
+    at once and empty (the router's tables still coming in), so a second segmenter
+    started beside ``up``'s only warned; the claim now also reads its watch's history."""
+    router = open_session(
+        ZenohOptions(listen=(zenoh_endpoint,), multicast=False, extra={"mode": "router"})
+    )
+    client = ZenohOptions(mode="client", connect=(zenoh_endpoint,), multicast=False)
+    first = open_session(client)
+    try:
+        with segmenter_running(first, SegmenterConfig(robot="r1")):
+            assert wait_until(lambda: alive(router, "r1", "segmenter"))
+            for _ in range(3):  # a fresh session each time: the race is at its start
+                late = open_session(ZenohOptions(connect=(zenoh_endpoint,), multicast=False))
+                refused: list[ApprenticeError] = []
+                stop = threading.Event()
+
+                def second(
+                    session: zenoh.Session = late,
+                    stop: threading.Event = stop,
+                    refused: list[ApprenticeError] = refused,
+                ) -> None:
+                    try:
+                        run_segmenter(session, SegmenterConfig(robot="r1"), stop)
+                    except ApprenticeError as error:
+                        refused.append(error)
+
+                thread = threading.Thread(target=second, daemon=True)
+                thread.start()
+                thread.join(10.0)  # a refusal returns at once; serving would run on
+                stop.set()
+                thread.join(10.0)
+                late.close()
+                assert refused, "the second segmenter served instead of refusing"
+                assert "another segmenter service" in str(refused[0])
+    finally:
+        first.close()
+        router.close()
