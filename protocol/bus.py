@@ -259,6 +259,9 @@ class Presence:
         except zenoh.ZError as exc:  # the session may already be closing
             log.debug("undeclaring the presence watcher on %s failed: %s", self.key_expr, exc)
 
+    #: The same as :meth:`close`, so a watcher sits in a list of declared Zenoh entities.
+    undeclare = close
+
     def __enter__(self) -> Presence:
         return self
 

@@ -27,7 +27,7 @@ import zenoh
 import zenoh.ext as zext
 
 from protocol import keys
-from protocol.bus import Throttle, payload_of
+from protocol.bus import Presence, Throttle, payload_of
 from protocol.errors import KeyError_, ProtocolError
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
@@ -257,19 +257,18 @@ def _subscribe(session: zenoh.Session, robot: str, inbox: Inbox, maps: MapFetche
         declared.append(sub)
         declared.append(sub.sample_miss_listener(_on_miss(inbox, key)))
 
-    def on_robot(sample: zenoh.Sample) -> None:
-        try:
-            who, _ = keys.parse_alive_key(str(sample.key_expr))
-        except KeyError_:
-            return
-        if sample.kind == zenoh.SampleKind.PUT:
+    def on_robot(who: str, alive: bool) -> None:
+        if alive:
             maps.want(who)  # a robot (re)joined: its world may have changed
         else:
-            inbox.put("robot-left", str(sample.key_expr), who)
+            inbox.put("robot-left", keys.alive_key(who, "robot"), who)
 
     declared.append(
-        session.liveliness().declare_subscriber(
-            keys.alive_key(robot, "robot"), on_robot, history=True
+        Presence(
+            session,
+            keys.alive_key(robot, "robot"),
+            parse=lambda key: keys.parse_alive_key(key)[0],
+            on_change=on_robot,
         )
     )
     return declared

@@ -19,7 +19,7 @@ from typing import Any
 import zenoh
 
 from protocol import keys
-from protocol.bus import Inbox, Throttle, exact_key_problem, payload_of
+from protocol.bus import Inbox, Presence, Throttle, exact_key_problem, payload_of
 from protocol.errors import ProtocolError
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
@@ -105,7 +105,6 @@ class Bus:
         self.stop_barrier = 0  # arrival number of the last stop handled
         self.wake = threading.Event()
         self.frame_t: float | None = None  # sim time of the newest feature frame
-        self.features_alive: set[str] = set()
         self.features_joined = False  # a feature service appeared since last looked
         self.last_tick: list[tuple[zenoh.Publisher, Any]] = []  # the last 10 Hz messages
         congestion = zenoh.CongestionControl.BLOCK if blocking else zenoh.CongestionControl.DROP
@@ -134,11 +133,10 @@ class Bus:
         map_key = keys.map_key(robot)
         self._declared.append(session.declare_queryable(map_key, self._on_map(map_key)))
         self._declared.append(session.declare_subscriber(keys.features_key(robot), self._on_frame))
-        self._declared.append(
-            session.liveliness().declare_subscriber(
-                keys.alive_key(robot, "features"), self._on_features_alive, history=True
-            )
+        self._features = Presence(
+            session, keys.alive_key(robot, "features"), on_change=self._on_features_alive
         )
+        self._declared.append(self._features)
         self._declared.append(session.liveliness().declare_token(keys.alive_key(robot, "robot")))
 
     # --- callbacks (Zenoh's dispatch thread: never block here) -------------------------
@@ -212,14 +210,16 @@ class Bus:
             self.frame_t = frame.t
         self.wake.set()
 
-    def _on_features_alive(self, sample: zenoh.Sample) -> None:
-        key = str(sample.key_expr)
-        if sample.kind == zenoh.SampleKind.PUT:
-            self.features_alive.add(key)
+    @property
+    def features_alive(self) -> frozenset[str]:
+        """The feature services' tokens alive now (the robot steps in lockstep if any)."""
+        return self._features.alive()
+
+    def _on_features_alive(self, key: str, alive: bool) -> None:
+        if alive:
             self.features_joined = True
             log.info("feature service %s is alive: stepping in lockstep with its frames", key)
         else:
-            self.features_alive.discard(key)
             log.info("feature service %s is gone", key)
         self.wake.set()
 
