@@ -257,10 +257,11 @@ class EvidenceFuser:
                 if cand.t > end:
                     break
                 cluster.append(cand)
-            if self._undone(c0, cluster):
+            stretches = self._quiet_stretches(cluster)
+            if self._undone(c0, stretches):
                 pending.popleft()
                 continue
-            first = self._first_of_two(c0.t, cluster)
+            first = self._first_of_two(c0.t, cluster, stretches)
             boundary = first[0] if first is not None else self._judge(c0.t, cluster)
             if boundary is None:
                 pending.popleft()
@@ -332,30 +333,31 @@ class EvidenceFuser:
             if b - a >= 2.0 * window
         ]
 
-    def _undone(self, c0: CandidatePoint, cluster: Sequence[CandidatePoint]) -> bool:
-        """Whether ``c0``'s feature was back at its level before ``c0`` over a quiet
-        stretch of the cluster: its change did not last (an excursion, however the
+    def _undone(self, c0: CandidatePoint, stretches: Sequence[tuple[float, float]]) -> bool:
+        """Whether ``c0``'s feature was back at its level before ``c0`` over one of its
+        cluster's quiet ``stretches``: its change did not last (an excursion, however the
         levels after the tolerance read)."""
         before = self._before(c0.feature, c0.t)
         if before is None:
             return False
-        for quiet in self._quiet_stretches(cluster):
+        for quiet in stretches:
             level = self.level(c0.feature, *quiet)
             if level is not None and abs(level - before) < self._min_change:
                 return True
         return False
 
     def _first_of_two(
-        self, t0: float, cluster: list[CandidatePoint]
+        self, t0: float, cluster: list[CandidatePoint], stretches: Sequence[tuple[float, float]]
     ) -> tuple[BoundaryPoint, list[CandidatePoint]] | None:
         """The first of two events the cluster opened at ``t0`` holds, with its
-        candidates, or None (the rule is the module docstring's).
+        candidates, or None (the rule is the module docstring's); ``stretches`` are the
+        cluster's quiet stretches.
 
         The tolerance lets features that see one event at different times agree; a
         situation lasting less than the tolerance (a short corridor driven fast) would
         otherwise merge its entry and exit into one boundary.
         """
-        for quiet in self._quiet_stretches(cluster):
+        for quiet in stretches:
             head = [c for c in cluster if c.t < quiet[0]]
             tail = [c for c in cluster if c.t > quiet[0]]
             first = self._judge(t0, head, quiet)
