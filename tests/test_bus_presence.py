@@ -112,15 +112,16 @@ def test_alive_now_asks_once_and_filters_with_parse(peers: Callable[[], zenoh.Se
         service.liveliness().declare_token(f"{keys.PREFIX}/r1/alive/nonsense"),
     ]
     try:
-        assert poll(
-            lambda: (
-                alive_now(asker, keys.alive_key("r1"), parse=service_name, timeout=1.0)
-                == {"robot", "features"}
-            ),
-            WAIT,
-        )
-        raw = alive_now(asker, keys.alive_key("r1"), timeout=1.0)
-        assert f"{keys.PREFIX}/r1/alive/nonsense" in raw and len(raw) == 3
+        # Each token reaches the asker on its own: wait until all three are in, then
+        # the parsed answer must keep the two service tokens and drop the third.
+        everything = {
+            keys.alive_key("r1", "robot"),
+            keys.alive_key("r1", "features"),
+            f"{keys.PREFIX}/r1/alive/nonsense",
+        }
+        assert poll(lambda: alive_now(asker, keys.alive_key("r1"), timeout=1.0) == everything, WAIT)
+        parsed = alive_now(asker, keys.alive_key("r1"), parse=service_name, timeout=1.0)
+        assert parsed == {"robot", "features"}
         assert alive_now(asker, keys.alive_key("r2"), timeout=0.3) == set()
     finally:
         for token in tokens:
