@@ -167,12 +167,13 @@ def run_app(
     script: Callable[[Any, ApprenticeConsole], Awaitable[None]],
     zenoh_options: ZenohOptions | None = None,
     size: tuple[int, int] = (80, 24),
+    command_timeout: float = 2.0,
 ) -> None:
     """Run the console at 80x24 on ``session`` and drive it with ``script(pilot, app)``;
     ``zenoh_options`` are the flags the console says it joined with (for its hints)."""
     config = ConsoleConfig(
         robot="r1",
-        command_timeout=2.0,
+        command_timeout=command_timeout,
         map_retry=0.2,
         zenoh=zenoh_options or ZenohOptions(),
     )

@@ -7,18 +7,19 @@ The console is driven only as a teacher would: clicks, buttons and keys.
 
 from __future__ import annotations
 
-import asyncio
 import math
 import threading
-import time
-from collections.abc import Awaitable, Callable, Iterator
+from collections.abc import Callable, Iterator
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import pytest
 import zenoh
+from test_tui_app import run_app
+from test_tui_app import until as _until
 
-from tui.app import ApprenticeConsole, create_app
+from tui.app import ApprenticeConsole
 from tui.capture import screen_text
 from tui.config import ConsoleConfig
 from tui.widgets.boundaries import BoundaryLog
@@ -31,6 +32,12 @@ features_service = pytest.importorskip("services.features.service")
 segmenter_service = pytest.importorskip("services.segmenter.service")
 
 HALLWAY_Y = 1.8  # single-room: the hallway's centre line
+
+
+#: The console with its own default command timeout, driven at 80x24.
+run_console = partial(run_app, command_timeout=ConsoleConfig().command_timeout)
+#: Real services take longer than the scripted peer: a longer default wait.
+until = partial(_until, timeout=30.0)
 
 
 @pytest.fixture
@@ -79,30 +86,6 @@ def console_session(peers: Callable[[], zenoh.Session], tmp_path: Path) -> Itera
             thread.join(timeout=20)
         assert not any(t.is_alive() for t in threads), "a service did not stop"
         assert not errors, errors
-
-
-def run_console(
-    session: zenoh.Session, script: Callable[[Any, ApprenticeConsole], Awaitable[None]]
-) -> None:
-    """Run the console at 80x24 and drive it with ``script(pilot, app)``."""
-    app = create_app(ConsoleConfig(robot="r1", map_retry=0.2), session)
-
-    async def main() -> None:
-        async with app.run_test(size=(80, 24)) as pilot:
-            await script(pilot, app)
-
-    asyncio.run(main())
-
-
-async def until(pilot: Any, predicate: Callable[[], Any], what: str, timeout: float = 30.0) -> Any:
-    """Let the app run until ``predicate()`` is true (or fail naming ``what``)."""
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        result = predicate()
-        if result:
-            return result
-        await pilot.pause(0.05)
-    raise AssertionError(f"timed out waiting for {what}\n{screen_text(pilot.app)}")
 
 
 async def ready(pilot: Any, app: ApprenticeConsole) -> MapView:

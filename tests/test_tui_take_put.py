@@ -6,23 +6,29 @@ the ``k`` key for a close by hand.
 
 from __future__ import annotations
 
-import asyncio
 import math
 import threading
-import time
-from collections.abc import Awaitable, Callable, Iterator
+from collections.abc import Callable, Iterator
+from functools import partial
 from typing import Any
 
 import pytest
 import zenoh
+from test_tui_app import message, run_app
+from test_tui_app import until as _until
 from textual.widgets import Static
 
 from services.robot.config import RobotConfig
 from services.robot.service import run
-from tui.app import ApprenticeConsole, create_app
+from tui.app import ApprenticeConsole
 from tui.capture import screen_text
 from tui.config import ConsoleConfig
 from tui.widgets.map import MapView
+
+#: The console with its own default command timeout, driven at 80x24.
+run_console = partial(run_app, command_timeout=ConsoleConfig().command_timeout)
+#: Real services take longer than the scripted peer: a longer default wait.
+until = partial(_until, timeout=60.0)
 
 
 @pytest.fixture
@@ -41,32 +47,6 @@ def console_session(peers: Callable[[], zenoh.Session]) -> Iterator[zenoh.Sessio
         assert not thread.is_alive(), "the robot service did not stop"
 
 
-def run_console(
-    session: zenoh.Session, script: Callable[[Any, ApprenticeConsole], Awaitable[None]]
-) -> None:
-    app = create_app(ConsoleConfig(robot="r1", map_retry=0.2), session)
-
-    async def main() -> None:
-        async with app.run_test(size=(80, 24)) as pilot:
-            await script(pilot, app)
-
-    asyncio.run(main())
-
-
-async def until(pilot: Any, predicate: Callable[[], Any], what: str, timeout: float = 60.0) -> Any:
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        result = predicate()
-        if result:
-            return result
-        await pilot.pause(0.05)
-    raise AssertionError(f"timed out waiting for {what}\n{screen_text(pilot.app)}")
-
-
-def message(app: ApprenticeConsole) -> str:
-    return str(app.query_one("#message").message)  # type: ignore[attr-defined]
-
-
 def holding(app: ApprenticeConsole) -> str | None:
     state = app.query_one(MapView).state
     return state.gripper.holding if state is not None else None
@@ -77,8 +57,9 @@ def test_take_by_click_and_put_by_name_beside_the_other_box_of_its_colour(
 ) -> None:
     async def script(pilot: Any, app: ApprenticeConsole) -> None:
         map_view = app.query_one(MapView)
-        frame = await until(pilot, lambda: map_view.frame and map_view.state, "map and state")
+        await until(pilot, lambda: map_view.frame and map_view.state, "map and state")
         frame = map_view.frame
+        assert frame is not None
         rows = screen_text(app).splitlines()
         col, row = frame.cell(2.0, 5.6)  # blue-2, drawn with its tag
         assert rows[row + 2][col + 1 : col + 4] == "■B2"  # the status line, the border
