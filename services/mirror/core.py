@@ -31,7 +31,6 @@ from services.mirror.blueprint import build_blueprint
 from services.mirror.scene import RobotScene
 
 log = logging.getLogger("apprentice.mirror")
-_warn = Throttle(log)
 
 
 #: The layout is sent at most once per this many seconds (a burst of new robots or
@@ -44,6 +43,7 @@ class Mirror:
 
     def __init__(self, recording: rr.RecordingStream, robots: tuple[str, ...] = ()) -> None:
         self.rec = recording
+        self._warn = Throttle(log)  # per mirror: one mirror's warnings never mute another's
         self.scenes: dict[str, RobotScene] = {}
         self._layout_sent = -float("inf")
         self._layout_due = False
@@ -63,7 +63,7 @@ class Mirror:
         """Draw ``message`` that came on a key of ``robot``; False when it was dropped."""
         claimed = getattr(message, "robot", robot)
         if claimed != robot:
-            _warn.warn(
+            self._warn.warn(
                 f"robot/{robot}",
                 f"dropped a {type(message).__name__} naming robot {claimed!r} that came on "
                 f"a key of robot {robot!r}",

@@ -44,7 +44,6 @@ from services.mirror.squares import BoundarySquares
 from sim.robot import GRASP_OFFSET
 
 log = logging.getLogger("apprentice.mirror")
-_warn = Throttle(log)
 
 #: How far (s) a marker may sit from the nearest valid feature value it is drawn at.
 VALUE_GAP = 1.0
@@ -87,6 +86,7 @@ class RobotScene:
     def __init__(self, recording: rr.RecordingStream, robot: str) -> None:
         self.rec = recording
         self.robot = robot
+        self._warn = Throttle(log)  # this scene's own: another mirror's warnings are not its
         self.paths = RobotPaths(robot)
         #: Features shown: the last selection announced, in its order, plus any a frame
         #: names; the spec is None for a feature no announcement described.
@@ -175,7 +175,7 @@ class RobotScene:
         series = self._series.get(name)
         if series is None:
             if len(self._series) >= MAX_FEATURES and not self._evict():
-                _warn.warn(
+                self._warn.warn(
                     f"features/{self.robot}",
                     f"feature {name!r} of robot {self.robot} not drawn: it already has "
                     f"{MAX_FEATURES} feature series, the most a selection can have",
@@ -208,7 +208,7 @@ class RobotScene:
         victim = next((n for n in self._series if n not in self._selection), None)
         if victim is None:
             return False
-        _warn.warn(
+        self._warn.warn(
             f"evict/{self.robot}",
             f"robot {self.robot} has {MAX_FEATURES} feature series: {victim!r}, outside the "
             "selection, gives way to a new one",
@@ -252,7 +252,7 @@ class RobotScene:
         self.counts["states"] += 1
         t, pose = state.t, state.pose
         if self._last_t is not None and t < self._last_t - 1e-9:
-            _warn.warn(
+            self._warn.warn(
                 f"time-back/{self.robot}",
                 f"sim time of robot {self.robot} went back from {self._last_t:.2f} s to "
                 f"{t:.2f} s (robot restarted?): starting a new path",
@@ -427,7 +427,7 @@ class RobotScene:
         :data:`MAX_WAITING_MARKS` wait: one far in the future must not pile up)."""
         if len(self._series_marks) >= MAX_WAITING_MARKS:
             del self._series_marks[0]
-            _warn.warn(
+            self._warn.warn(
                 f"marks/{self.robot}",
                 f"robot {self.robot}: {MAX_WAITING_MARKS} markers wait for frames of their "
                 "time; the oldest is dropped",

@@ -22,7 +22,6 @@ from services.mirror.paths import TIMELINE
 
 log = logging.getLogger("apprentice.mirror")
 
-_warn = Throttle(log)
 
 #: How far (s) outside the poses seen a boundary may be and still be drawn at the nearest.
 POSE_GAP = 1.0
@@ -48,6 +47,7 @@ class BoundarySquares:
         self.rec = recording
         self.entity = entity
         self.robot = robot
+        self._warn = Throttle(log)
         self._demos: dict[str, dict[int, _Square]] = {}
         self._unsettled = 0  # squares waiting for a pose: place() returns at once when 0
 
@@ -66,7 +66,7 @@ class BoundarySquares:
             squares = self._demos[boundary.demo] = {}
         old = squares.get(boundary.index)
         if old is None and len(squares) >= MAX_SQUARES:
-            _warn.warn(
+            self._warn.warn(
                 f"squares/{self.robot}",
                 f"boundary {boundary.index} of demo {boundary.demo} of robot {self.robot}: "
                 f"already {MAX_SQUARES} boundaries in that demonstration, the most drawn",
@@ -80,7 +80,7 @@ class BoundarySquares:
             )
             return False
         if old is not None:
-            _warn.warn(
+            self._warn.warn(
                 f"changed/{self.robot}",
                 f"boundary {boundary.index} of demo {boundary.demo} changed from "
                 f"t={old.boundary.t:.2f} to t={boundary.t:.2f}: redrawn",
@@ -115,7 +115,7 @@ class BoundarySquares:
                     if xy is None:
                         square.settled = True
                         self._unsettled -= 1
-                        _warn.warn(
+                        self._warn.warn(
                             f"no-pose/{self.robot}",
                             f"boundary {square.boundary.index} of demo {demo} at t={t:.2f} s: "
                             f"the mirror saw no pose of robot {self.robot} near that time, "
