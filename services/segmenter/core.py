@@ -26,7 +26,6 @@ Memory grows by 8 bytes per frame, plus 8 per frame and feature for the robust m
 
 from __future__ import annotations
 
-import contextlib
 import heapq
 from array import array
 from collections.abc import Iterable, Mapping, Sequence
@@ -42,15 +41,14 @@ from protocol.messages import (
     Segment,
     SegmenterParams,
 )
-from services.segmenter import pipeline, robust
-from services.segmenter.evidence import EvidenceFuser
+from services.segmenter import methods, pipeline
 from services.segmenter.fusion import (
     BoundaryPoint,
     CandidatePoint,
-    Fuser,
     Kind,
     ValidityIndex,
 )
+from services.segmenter.parts import Context
 
 __all__ = [
     "BoundaryPoint",
@@ -115,14 +113,9 @@ class Segmenter:
         if period is not None and not 0.0 < period < _INF:
             raise SegmenterError(f"period must be a positive number of seconds, got {period!r}")
         self._params = params
-        window = params.window
-        self.window = window
+        self.window = params.window
         self.tolerance = float(params.tolerance)
         self.min_agree = params.min_agree
-        self._robust = params.method == "robust"
-        self._floor = 0.0 if self._robust else pipeline.step_cost(window, params.min_step)
-        # How many samples a candidate's time lies before the frame that makes it final.
-        self._centre = window if self._robust else pipeline.centre_offset(window)
         self._period = period
         self._names = frozenset(spec.name for spec in self._specs)
         # Streaming state.
@@ -132,56 +125,18 @@ class Segmenter:
         self._waiting: list[tuple[float, str, str, float]] = []  # heap by (t, feature, kind)
         runs = [(list[int](), list[int]()) for _ in self._specs]
         validity = ValidityIndex(self._times, runs)
-        self._fuser: Fuser | EvidenceFuser
-        if self._robust:
-            filled = [list[float]() for _ in self._specs]
-            self._streams = [
-                robust.robust_stream(
-                    spec.name,
-                    spec.low,
-                    spec.high,
-                    window,
-                    params.significance,
-                    params.min_change,
-                    self._raw,
-                    run,
-                    column,
-                )
-                for spec, run, column in zip(self._specs, runs, filled, strict=True)
-            ]
-            self._fuser = EvidenceFuser(
-                [spec.name for spec in self._specs],
-                params.min_agree,
-                self.tolerance,
-                0.0,  # set once the period is known
-                params.min_change,
-                params.alone,
-                self._times,
-                filled,
-                validity,
-            )
-        else:
-            self._streams = [
-                pipeline.feature_stream(spec.name, spec.low, spec.high, window, self._raw, run)
-                for spec, run in zip(self._specs, runs, strict=True)
-            ]
-            self._fuser = Fuser(len(self._specs), params.min_agree, self.tolerance, validity)
-        if period is not None and isinstance(self._fuser, EvidenceFuser):
-            self._set_lookahead(period)
-        for stream in self._streams:
-            next(stream)
-        self._sends = [
-            (spec.name, s.send) for spec, s in zip(self._specs, self._streams, strict=True)
-        ]
+        parts = methods.parts_for(
+            Context(self._specs, params, self._raw, runs, self._times, validity)
+        )
+        self._detector = parts.detector
+        self._fuser = parts.fusion
+        if period is not None:
+            self._fuser.set_period(period)
+        self._bound = 0
+        #: Before this frame time nothing is due (a lazy detector's frames wait).
+        self._next_due = -_INF
         self._pending = self._fuser.pending
         self._finished = False
-
-    def _set_lookahead(self, period: float) -> None:
-        """Split the robust detector's window of latency between look-ahead and settling."""
-        assert isinstance(self._fuser, EvidenceFuser)
-        settle = robust.longest_dropout_of(self.window)
-        self._fuser.settle = settle * period
-        self._fuser.lookahead = (self.window - settle) * period
 
     @classmethod
     def from_params(cls, specs: Sequence[FeatureSpec], params: SegmenterParams) -> Segmenter:
@@ -224,20 +179,13 @@ class Segmenter:
         times = self._times
         times.append(t)
         n = len(times) - 1
-        get = values.get
-        # Sample index below which no candidate can still come: the paper's peaks of
-        # later samples lie at least `centre` samples back, an open rising plateau may
-        # hold one; the robust detector's lie `window` samples back.
-        bound = n + 1 - self._centre
-        for name, send in self._sends:
-            b = send(get(name))
-            if b < bound:
-                bound = b
-        if n == 1:
-            if self._period is None:
-                self._period = t - times[0]
-            if isinstance(self._fuser, EvidenceFuser) and not self._fuser.lookahead:
-                self._set_lookahead(self._period)
+        self._detector.push(values)
+        if t + _SLACK < self._next_due:
+            return Update([], [])  # nothing can be due: the detector may wait
+        if n == 1 and self._period is None:
+            self._period = t - times[0]
+            self._fuser.set_period(self._period)
+        bound = self._bound = self._detector.process()
         update = Update([], [])
         if self._raw:
             self._collect()
@@ -247,11 +195,17 @@ class Segmenter:
             if waiting[0][0] < known_until:
                 self._emit(known_until, update.candidates)
         pending = self._pending
+        horizon = self._fuser.horizon
         # A microsecond of slack: frame times summed in floats drift by far less than a
         # frame, and a cluster should not wait a whole extra frame for that drift.
-        if pending and pending[0].t + self._fuser.horizon <= t + _SLACK:
+        if pending and pending[0].t + horizon <= t + _SLACK:
             known_until = times[bound if bound > 0 else 0] if bound <= n else _INF
             self._fuser.decide(known_until, t + _SLACK, update.boundaries)
+        if self._detector.lazy and n >= 1:
+            # The next time anything can be due: the earliest pending cluster's decision,
+            # or that of a candidate at the detector's bound (none comes before it).
+            due = times[min(bound, n)] + horizon
+            self._next_due = min(due, pending[0].t + horizon) if pending else due
         return update
 
     def finish(self) -> Update:
@@ -260,9 +214,7 @@ class Segmenter:
             raise SegmenterError("finish() called twice: a Segmenter serves one demonstration")
         self._finished = True
         self._last_t = _INF  # refuse every later push
-        for stream in self._streams:
-            with contextlib.suppress(StopIteration):
-                stream.throw(pipeline.Finish())
+        self._detector.finish()
         update = Update([], [])
         self._collect()
         self._emit(_INF, update.candidates)
@@ -273,10 +225,7 @@ class Segmenter:
         """Move the pipelines' new candidates into the heap that orders them."""
         times = self._times
         waiting = self._waiting
-        floor = self._floor
         for name, index, kind, cost in self._raw:
-            if kind == "peak" and cost < floor:
-                continue  # below the step floor (0 unless the option is on)
             heapq.heappush(waiting, (times[index], name, kind, cost))
         self._raw.clear()
 

@@ -69,6 +69,7 @@ from services.segmenter.fusion import (
     make_boundary,
     quorum_for,
 )
+from services.segmenter.robust import longest_dropout_of
 
 
 class EvidenceFuser:
@@ -83,15 +84,17 @@ class EvidenceFuser:
         names: Sequence[str],
         min_agree: int,
         tolerance: float,
-        lookahead: float,
+        window: int,
         min_change: float,
         alone: float,
         times: Sequence[float],
         filled: Sequence[Sequence[float]],
         validity: ValidityIndex,
     ) -> None:
-        #: Seconds of frames on each side an event's levels are averaged over.
-        self.lookahead = lookahead
+        #: Seconds of frames on each side an event's levels are averaged over (set
+        #: with the period, :meth:`set_period`).
+        self.lookahead = 0.0
+        self._window = window
         self._index = {name: f for f, name in enumerate(names)}
         self._n_features = len(names)
         self._min_agree = min_agree
@@ -110,6 +113,12 @@ class EvidenceFuser:
 
     #: Seconds by which filled values lag the newest frame (a dropout may still be bridged).
     settle = 0.0
+
+    def set_period(self, period: float) -> None:
+        """Split the detector's window of latency between look-ahead and settling."""
+        settle = longest_dropout_of(self._window)
+        self.settle = settle * period
+        self.lookahead = (self._window - settle) * period
 
     @property
     def horizon(self) -> float:

@@ -156,6 +156,9 @@ class Fuser:
         """How long after ``c0.t`` frames must reach before its cluster is decided."""
         return self._tolerance
 
+    def set_period(self, period: float) -> None:
+        """Nothing to do: the paper's fusion counts in seconds only."""
+
     def add(self, candidate: CandidatePoint) -> None:
         """Queue a candidate; it must not sort before one already added."""
         self.pending.append(candidate)

@@ -23,8 +23,9 @@ are raw tuples of sample indices; the core turns indices into times.
 
 from __future__ import annotations
 
+import contextlib
 from collections import deque
-from collections.abc import Generator
+from collections.abc import Generator, Mapping
 
 #: Candidate kinds, in the order fusion sorts them (alphabetical, as their names).
 APPEAR, DISAPPEAR, PEAK = "appear", "disappear", "peak"
@@ -179,3 +180,71 @@ def feature_stream(
             in_run = False
             full_at = NO_BOUND
             win.clear()
+
+
+class PaperDetector:
+    """Algorithm 1's detector for every feature: one :func:`feature_stream` each, run with
+    every push (its bound is exact at once), cost peaks below ``floor`` dropped (the
+    method ``step-floor``; 0 for ``paper``)."""
+
+    lazy = False
+
+    def __init__(
+        self,
+        names: list[str],
+        ranges: list[tuple[float, float]],
+        window: int,
+        floor: float,
+        out: list[RawCandidate],
+        runs: list[tuple[list[int], list[int]]],
+    ) -> None:
+        self.reach = centre_offset(window)
+        self._floor = floor
+        self._kept = out
+        self._raw: list[RawCandidate] = [] if floor > 0.0 else out
+        streams = [
+            feature_stream(name, low, high, window, self._raw, run)
+            for name, (low, high), run in zip(names, ranges, runs, strict=True)
+        ]
+        for stream in streams:
+            next(stream)
+        self._streams = streams
+        self._sends = [(name, s.send) for name, s in zip(names, streams, strict=True)]
+        self._n = 0
+        self._bound = 0
+
+    @property
+    def backlog(self) -> int:
+        """Always 0: every push is processed at once."""
+        return 0
+
+    def push(self, values: Mapping[str, float | None]) -> None:
+        """Send one frame's values through every feature's stream."""
+        get = values.get
+        bound = self._n + 1 - self.reach
+        self._n += 1
+        for name, send in self._sends:
+            b = send(get(name))
+            if b < bound:
+                bound = b
+        self._bound = bound
+        if self._raw is not self._kept and self._raw:
+            self._drop_small()
+
+    def process(self) -> int:
+        """The bound of the last push."""
+        return self._bound
+
+    def finish(self) -> None:
+        """Close every stream's last run and plateau."""
+        for stream in self._streams:
+            with contextlib.suppress(StopIteration):
+                stream.throw(Finish())
+        self._drop_small()
+
+    def _drop_small(self) -> None:
+        if self._raw is self._kept:
+            return  # no floor: the streams write the candidates out directly
+        floor = self._floor
+        self._kept.extend(c for c in self._raw if c[2] != PEAK or c[3] >= floor)
+        self._raw.clear()
