@@ -423,6 +423,34 @@ class SegmenterParams(Struct, frozen=True):
     min_change: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.05
     alone: Annotated[float, Meta(ge=0.0, le=1.0)] = 0.25
 
+    def describe(self) -> str:
+        """The parameters that matter to ``method``, for one line of a report."""
+        common = f"window {self.window}, tolerance {self.tolerance:g} s, min-agree {self.min_agree}"
+        if self.method == "robust":
+            return (
+                f"{common}, significance {self.significance:g} sd, "
+                f"min-change {self.min_change:g}, alone {self.alone:g}"
+            )
+        return f"{common}, step floor {self.min_step:g}" if self.min_step else common
+
+
+#: Each named method's parameters, by the name reports use (the first is the default;
+#: :mod:`services.segmenter.methods` builds each one's parts).
+METHOD_PARAMS: dict[str, SegmenterParams] = {
+    "robust": SegmenterParams(),
+    "paper": SegmenterParams(method="paper", window=5, tolerance=4.0, min_agree=2),
+    "step-floor": SegmenterParams(method="paper", window=5, tolerance=4.0, min_step=0.1),
+}
+
+
+def method_label(params: SegmenterParams) -> str:
+    """The name a report gives these parameters (a method's name, marked if changed)."""
+    for name, known in METHOD_PARAMS.items():
+        if known == params:
+            return name
+    base = "step-floor" if params.method == "paper" and params.min_step > 0 else params.method
+    return f"{base} (custom)"
+
 
 class DemoStarted(Message, tag="demo-started"):
     """A demonstration began at sim time ``t`` recording ``features`` at ``rate`` Hz.
@@ -487,6 +515,12 @@ class DemoSummary(Message, tag="demo-summary"):
     missed: Count = 0
     gaps: Annotated[list[Gap], Meta(max_length=MAX_LIST)] = []
     reason: Annotated[str, Meta(max_length=256)] = "ended"
+    #: The method's label (:func:`method_label` of ``params`` unless given).
+    method: Annotated[str, Meta(max_length=64)] = ""
+
+    def __post_init__(self) -> None:
+        if not self.method:
+            self.method = method_label(self.params)
 
 
 DemoEvent = DemoStarted | DemoEnded | DemoSummary

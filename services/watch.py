@@ -57,7 +57,6 @@ from protocol.session import (
     wait_for_peers,
 )
 from services.logs import add_log_level_argument, setup_logging
-from services.segmenter import methods
 
 log = logging.getLogger("apprentice.watch")
 
@@ -107,8 +106,8 @@ def format_event(event: Event) -> list[str]:
         return [f"{head} ended at t={event.t:.2f} s after {event.frames} frames{where}"]
     lines = [
         f"{head} summary  {len(event.boundaries)} boundaries, {len(event.segments)} segments, "
-        f"t={event.t_start:.2f}-{event.t_end:.2f} s  (method {methods.label(event.params)}: "
-        f"{methods.describe(event.params)})"
+        f"t={event.t_start:.2f}-{event.t_end:.2f} s  (method {event.method}: "
+        f"{event.params.describe()})"
     ]
     for segment in event.segments:
         lines.append(

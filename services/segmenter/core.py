@@ -3,11 +3,19 @@
 ``Segmenter(specs, params).push(frame)`` consumes one feature frame and returns what
 became certain with it; ``finish()`` ends the demonstration; ``run(frames)`` is the same
 code over a whole recording, so offline equals online by construction. ``params.method``
-picks the per-feature detector and the fusion: ``robust`` (:mod:`services.segmenter.robust`,
-:mod:`services.segmenter.evidence`) or ``paper`` (:mod:`services.segmenter.pipeline`,
-:mod:`services.segmenter.fusion`), the paper's Algorithm 1 exactly; with ``min_step > 0``
-the paper's cost peaks must also reach :func:`pipeline.step_cost` of a clean step of
-that fraction of the range (the method ``step-floor``). Each module documents its rules.
+names the method; :func:`services.segmenter.methods.parts_for` builds its detector and
+fusion (:mod:`services.segmenter.parts`), and the core drives them the same way whatever
+the method: ``robust`` (:mod:`services.segmenter.robust`, :mod:`services.segmenter.evidence`)
+or ``paper`` (:mod:`services.segmenter.pipeline`, :mod:`services.segmenter.fusion`), the
+paper's Algorithm 1 exactly, and ``step-floor``, its cost peaks also required to reach a
+clean step of ``min_step`` of the range. Each module documents its rules.
+
+A *lazy* detector (robust: numpy over blocks of frames) is given the frames as they come
+and processed only when something could be due: when the earliest pending cluster's
+decision time is reached, or that of a candidate at the detector's bound (no candidate
+comes before it). So blocks are about ``tolerance`` long, and the latency is that of
+processing every frame. Candidates are therefore reported up to a block late;
+boundaries are not.
 
 **Online certainty.** A feature's candidates are final up to its detector's *bound*
 (the paper: just before its earliest still-possible peak, a rising cost plateau not yet

@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from protocol.errors import ApprenticeError
-from protocol.messages import SegmenterParams
+from protocol.messages import METHOD_PARAMS, SegmenterParams, method_label
 from services.segmenter.evidence import EvidenceFuser
 from services.segmenter.fusion import Fuser
 from services.segmenter.parts import Builder, Context, Parts
@@ -25,7 +25,7 @@ from services.segmenter.pipeline import PaperDetector, step_cost
 from services.segmenter.robust import RobustDetector
 
 #: The step the ``step-floor`` method uses, as a fraction of each feature's range.
-STEP_FLOOR = 0.1
+STEP_FLOOR = METHOD_PARAMS["step-floor"].min_step
 
 
 def build_robust(context: Context) -> Parts:
@@ -73,7 +73,7 @@ class Method:
     summary: str
 
 
-PAPER = SegmenterParams(method="paper", window=5, tolerance=4.0, min_agree=2)
+PAPER = METHOD_PARAMS["paper"]
 
 #: Every method, by the name ``--method`` and the reports use; the first is the default.
 METHODS: dict[str, Method] = {
@@ -81,14 +81,14 @@ METHODS: dict[str, Method] = {
     for m in (
         Method(
             "robust",
-            SegmenterParams(),
+            METHOD_PARAMS["robust"],
             "level jumps significant against each feature's own noise; a boundary is a "
             "change that lasts past the tolerance, seen by enough features",
         ),
         Method("paper", PAPER, "Koenig & Mataric's Algorithm 1 exactly (running-mean threshold)"),
         Method(
             "step-floor",
-            SegmenterParams(method="paper", window=5, tolerance=4.0, min_step=STEP_FLOOR),
+            METHOD_PARAMS["step-floor"],
             f"paper + a cost peak must reach a clean {STEP_FLOOR:g}-of-range step's cost",
         ),
     )
@@ -124,20 +124,9 @@ def get(name: str) -> Method:
 
 def label(params: SegmenterParams) -> str:
     """The name a report gives these parameters (a method's name, marked if changed)."""
-    for method in METHODS.values():
-        if method.params == params:
-            return method.name
-    base = "step-floor" if params.method == "paper" and params.min_step > 0 else params.method
-    return f"{base} (custom)"
+    return method_label(params)
 
 
 def describe(params: SegmenterParams) -> str:
     """The parameters that matter to ``params.method``, for one line of a report."""
-    p = params
-    common = f"window {p.window}, tolerance {p.tolerance:g} s, min-agree {p.min_agree}"
-    if p.method == "robust":
-        return (
-            f"{common}, significance {p.significance:g} sd, min-change {p.min_change:g}, "
-            f"alone {p.alone:g}"
-        )
-    return f"{common}, step floor {p.min_step:g}" if p.min_step else common
+    return params.describe()

@@ -51,7 +51,6 @@ from itertools import pairwise
 
 import numpy as np
 import numpy.typing as npt
-from numpy.lib.stride_tricks import sliding_window_view
 
 from protocol.messages import FeatureSpec
 from services.segmenter.noise import NOISE_FLOOR, NOISE_MEMORY, NOISE_WARMUP, Spread
@@ -98,7 +97,15 @@ def jumps_of(values: Array, weights: Array) -> Array:
     One weighted sum per split and feature over its own ``2w`` samples (a matrix product
     per split): a split's value is the same float whatever block it is computed in.
     """
-    windows = sliding_window_view(values, len(weights), axis=0)  # (splits, features, 2w)
+    rows, features = values.shape
+    values = np.ascontiguousarray(values)
+    step = values.strides[0]
+    windows = np.ndarray(  # a view: (splits, features, 2w), sample k of split s at s + k
+        (rows - len(weights) + 1, features, len(weights)),
+        dtype=values.dtype,
+        buffer=values,
+        strides=(step, values.strides[1], step),
+    )
     return np.abs(windows @ weights)
 
 
@@ -185,7 +192,8 @@ class RobustDetector:
         self._rows.clear()
         n0 = self.processed
         valid = np.isfinite(raw)
-        x = np.clip((raw - self._low) / self._span, 0.0, 1.0)
+        x = (raw - self._low) / self._span
+        np.minimum(np.maximum(x, 0.0, out=x), 1.0, out=x)  # (NaN stays NaN)
         held: list[tuple[int, int, int, float]] = []
         block = x.copy()
         plain = valid.all(axis=0).tolist()
@@ -257,7 +265,10 @@ class RobustDetector:
         both = valid.copy()
         both[0] &= self._prev_valid
         both[1:] &= valid[:-1]
-        dx = np.abs(np.diff(np.vstack([self._prev_x, x]), axis=0))
+        dx = np.empty_like(x)
+        dx[0] = x[0] - self._prev_x
+        np.subtract(x[1:], x[:-1], out=dx[1:])
+        np.abs(dx, out=dx)
         self._prev_x = x[-1].copy()
         self._prev_valid = valid[-1].copy()
         return dx, both
@@ -275,7 +286,7 @@ class RobustDetector:
         n1 = self.processed
         i_first = max(n0, 2 * w - 1)  # first sample (in this block) that completes a split
         s_first = i_first - w + 1
-        values = np.vstack([self._recent, block])
+        values = np.concatenate([self._recent, block])
         jumps: Array = np.empty((0, len(self._names)))
         if i_first < n1:
             base = s_first - w  # the first row of values
@@ -296,7 +307,7 @@ class RobustDetector:
     def _judge(self, s_first: int, jumps: Array, spreads: Array) -> None:
         """Emit the peaks among splits ``s_first - 1 .. s_first + len(jumps) - 2``."""
         tail = self._tail if len(self._tail) else np.zeros((2, len(self._names)))
-        seq = np.vstack([tail, jumps])
+        seq = np.concatenate([tail, jumps])
         self._tail = seq[-2:]
         d, before, after = seq[1:-1], seq[:-2], seq[2:]
         peak = (

@@ -8,7 +8,6 @@ from textual.widgets import RichLog
 
 from protocol.events import Event, EventId, EventLedger, Verdict, event_id
 from protocol.messages import Boundary, DemoStarted, DemoSummary
-from services.segmenter import methods
 
 
 def boundary_text(boundary: Boundary) -> Text:
@@ -22,7 +21,7 @@ def boundary_text(boundary: Boundary) -> Text:
 def method_text(summary: DemoSummary) -> str:
     """``robust`` / ``paper`` / ``step-floor (custom)``: the method the summary ran with,
     named as every report names it."""
-    return methods.label(summary.params)
+    return summary.method
 
 
 def summary_text(summary: DemoSummary) -> Text:
