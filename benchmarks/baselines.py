@@ -10,7 +10,7 @@ whole-behavior gaps, short dropouts), written as a feature log to a temporary fi
 
 - baseline of the run: ``protocol.featurelog.read_log`` of that file (decoding 3000
   frames), the work every offline method does before it starts;
-- each baseline in :data:`services.demo.baselines.BASELINES`: ``run(specs, frames)``
+- each baseline in :data:`services.demo.evaluation.baselines.BASELINES`: ``run(specs, frames)``
   (its signal rule included); the first call is timed apart (ClaSS's numba functions
   load from their cache or compile then), then the best of ``--repeat`` runs, like
   ``timeit`` (on a shared machine the fastest run is the least disturbed);
@@ -32,13 +32,13 @@ from collections.abc import Callable
 from pathlib import Path
 
 from protocol.featurelog import read_log, write_log
-from services.demo.baselines import BASELINES
-from services.demo.score import score
+from services.demo.evaluation.baselines import BASELINES
+from services.demo.evaluation.score import score
 from services.segmenter.synthetic import make_demo
 
 COLD = """
 import time
-from services.demo.baselines import BASELINES
+from services.demo.evaluation.baselines import BASELINES
 from protocol.featurelog import read_log
 log = read_log({path!r})
 t = time.perf_counter()

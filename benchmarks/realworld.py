@@ -18,12 +18,12 @@ Nothing is downloaded: each series is read from a file its package ships.
 Each series becomes a one-feature feature log: feature ``value``, declared range the
 series' min..max, 10 Hz (sample ``i`` at ``t = i / 10`` s). Every segmentation method
 (``services.segmenter.methods.METHODS``, each with its default parameters), every
-baseline (``services.demo.baselines.BASELINES``) and the predictor "no change at all"
+baseline (``services.demo.evaluation.baselines.BASELINES``) and the predictor "no change at all"
 run on it. Scores, in the conventions of van den Burg & Williams (2020) and the TSSB:
 
 - **F1** within a margin of 1 % of the series length (at least one sample): the series
   start counts as a change point in both the truth and the prediction, matched one to
-  one (:func:`services.demo.score.match`), so "no change" scores ``2 / (k + 2)`` with
+  one (:func:`services.demo.evaluation.score.match`), so "no change" scores ``2 / (k + 2)`` with
   ``k`` true change points;
 - **covering**: segments from the change points; for each true segment, its largest
   Jaccard overlap with a predicted one, weighted by its length (1 is perfect).
@@ -43,8 +43,8 @@ import numpy as np
 
 from protocol.featurelog import write_log
 from protocol.messages import FeatureFrame, FeatureLogHeader, FeatureSpec, SegmenterParams
-from services.demo.baselines import BASELINES
-from services.demo.score import match
+from services.demo.evaluation.baselines import BASELINES
+from services.demo.evaluation.score import match
 from services.segmenter.core import Segmenter
 from services.segmenter.methods import METHODS
 

@@ -27,7 +27,7 @@ second per feature.
   fit alone (the score curve, linear in the data) is timed too, as a lower bound.
 
 Quality: precision, recall and F1 against the synthetic truth with the project's
-one-to-one matching (:func:`services.demo.score.match`) within ``--margin`` seconds
+one-to-one matching (:func:`services.demo.evaluation.score.match`) within ``--margin`` seconds
 (the issue's 2 s), for both methods on the whole data and for all three on the prefix
 ruptures ran on; and each method's detection delay (boundary time to the frame that
 made it certain, ``Result.emitted``), median and p99.
@@ -45,7 +45,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from protocol.messages import FeatureFrame
-from services.demo.score import DEFAULT_MARGIN, match
+from services.demo.evaluation.score import DEFAULT_MARGIN, match
 from services.segmenter.core import Result, Segmenter
 from services.segmenter.methods import METHODS
 from services.segmenter.synthetic import SyntheticDemo, make_demo

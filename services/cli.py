@@ -23,7 +23,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "mirror": ("services.mirror.cli", "mirror a robot's run into the Rerun viewer"),
     "watch": ("services.watch", "print boundary and demonstration events from the bus"),
     "console": ("tui.cli", "open the Textual teaching console"),
-    "up": ("services.up", "start robot, features, segmenter and mirror on this machine"),
+    "up": ("services.launch.up", "start robot, features, segmenter and mirror on this machine"),
     "health": ("services.health", "exit 0 when a service's liveliness token is on the bus"),
     "skills": ("services.skills.cli", "behavior labels, the repertoire, task models, export"),
     "perform": ("services.skills.perform_cli", "perform a learned task model with the robot"),

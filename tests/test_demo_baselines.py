@@ -10,8 +10,8 @@ import pytest
 
 from protocol.featurelog import read_log
 from protocol.messages import FeatureFrame, FeatureSpec
-from services.demo import baselines, class_baseline
-from services.demo.baselines import (
+from services.demo.evaluation import baselines, class_baseline
+from services.demo.evaluation.baselines import (
     BASELINES,
     RULE,
     noise_level,
@@ -22,7 +22,7 @@ from services.demo.baselines import (
     signal,
     window,
 )
-from services.demo.score import score
+from services.demo.evaluation.score import score
 
 EXAMPLE = Path(__file__).resolve().parent.parent / "examples" / "hallway.features.jsonl"
 SPECS = [FeatureSpec("wall.left", "m", 0.0, 2.5), FeatureSpec("wall.right", "m", 0.0, 2.5)]

@@ -1,4 +1,4 @@
-"""BOCPD (services.demo.bocpd): known change points, no change under noise, a direct reference."""
+"""BOCPD (services.demo.evaluation.bocpd): known change points, none under noise, a reference."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ from scipy import stats
 from scipy.special import logsumexp
 
 from protocol.errors import ApprenticeError
-from services.demo.bocpd import BOCPD
+from services.demo.evaluation.bocpd import BOCPD
 
 
 def step_series(seed: int) -> tuple[np.ndarray, list[int]]:

@@ -7,7 +7,12 @@ import math
 import numpy as np
 import pytest
 
-from services.demo.class_baseline import channel_changes, class_times, merge, split_threshold
+from services.demo.evaluation.class_baseline import (
+    channel_changes,
+    class_times,
+    merge,
+    split_threshold,
+)
 
 
 def test_one_channel_level_steps_are_found_within_two_seconds() -> None:

@@ -15,7 +15,9 @@ from pathlib import Path
 import pytest
 
 from protocol.featurelog import read_log
-from services.demo.cli import DemoConfig, parse, run
+from services.demo.cli import parse
+from services.demo.config import DemoConfig
+from services.demo.runner.scenario import run
 from services.segmenter.core import Segmenter
 
 

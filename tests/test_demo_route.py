@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-from services.demo import route, scenarios
+from services.demo.runner import preview
+from services.demo.scenario import builtin
 
 
 def test_pick_and_place_route_gives_the_papers_visibility_segments() -> None:
-    scenario = scenarios.get("pick-and-place")
-    views = route.visibility(scenario, seed=0)
+    scenario = builtin.get("pick-and-place")
+    views = preview.visibility(scenario, seed=0)
     # Collapse the transient double views: a stretch is what stays in view between them.
     seen = [v.objects for v in views[:-1]]
-    doubles = route.double_views(views)
+    doubles = preview.double_views(views)
     # The paper's three moments with two boxes in view (start, twice in the centre), each
     # under 1.5 s, and the blue pair at the very end once blue-1 is let go beside blue-2.
     assert [d[2] for d in doubles] == [

@@ -6,18 +6,19 @@ import pytest
 
 from protocol.errors import ApprenticeError
 from protocol.messages import GripperState, Point, Pose2D, RobotState
-from services.demo import scenarios
-from services.demo.scenarios import Done, Enters, Goto, Grip, Part, Scenario
-from services.demo.teacher import _Truth, resolve
+from services.demo.runner.script import resolve
+from services.demo.scenario import builtin
+from services.demo.scenario.model import Done, Enters, Goto, Grip, Part, Scenario
+from services.demo.truth import Truth
 from sim.geometry import Clearance
 from sim.planner import MARGIN
 from sim.robot import RADIUS
 from sim.worlds import load
 
 
-@pytest.mark.parametrize("name", list(scenarios.SCENARIOS))
+@pytest.mark.parametrize("name", list(builtin.SCENARIOS))
 def test_every_waypoint_is_drivable(name: str) -> None:
-    scenario = scenarios.get(name)
+    scenario = builtin.get(name)
     scenario.check()
     world = load(scenario.world)
     clearance = Clearance(world.walls, world.obstacles)
@@ -31,7 +32,7 @@ def test_every_waypoint_is_drivable(name: str) -> None:
 
 def test_unknown_scenario_lists_the_valid_ones() -> None:
     with pytest.raises(ApprenticeError, match="expected one of clockwise"):
-        scenarios.get("nope")
+        builtin.get("nope")
 
 
 def test_check_refuses_a_trigger_naming_no_step() -> None:
@@ -71,7 +72,7 @@ def test_truth_fires_triggers_in_order_from_states() -> None:
         expected="",
     )
     assert scenario.step_task_ends() == {"drive": 2, "grab": 3} and scenario.task_count() == 3
-    truth = _Truth(scenario, base_tasks=10)
+    truth = Truth(scenario, base_tasks=10)
     # The grab completes (task 13) only after x passes 1.5; a later trigger never fires early.
     for t, x, done in [
         (0.0, 0.0, 10),

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from services.demo import scenarios, schema
-from services.demo.scenarios import Done, Enters, Goto, Grip, Near, Sees, Toward, Wait
-from services.demo.schema import ScenarioError
+from services.demo.scenario import builtin, schema, shipped
+from services.demo.scenario.model import Done, Enters, Goto, Grip, Near, Sees, Toward, Wait
+from services.demo.scenario.schema import ScenarioError
 
 GOOD = """
 description = "test"
@@ -126,7 +126,7 @@ def test_not_toml_and_missing_file_are_clear(tmp_path: Path) -> None:
 def test_base_overrides_a_builtin_and_keeps_its_route(tmp_path: Path) -> None:
     path = _write(tmp_path, 'base = "zigzag"\n[robot]\nspeed = 0.8\n', "fast.toml")
     fast = schema.load(path)
-    paper = scenarios.get("zigzag")
+    paper = builtin.get("zigzag")
     assert fast.name == "fast" and fast.speed == 0.8 and paper.speed == 0.5
     assert fast.script == paper.script and fast.parts == paper.parts
     with pytest.raises(ScenarioError, match="base: 'nowhere' is neither a built-in"):
@@ -136,16 +136,16 @@ def test_base_overrides_a_builtin_and_keeps_its_route(tmp_path: Path) -> None:
 
 
 def test_the_builtins_are_files_with_every_kind_of_step_and_trigger() -> None:
-    assert list(scenarios.SCENARIOS) == ["clockwise", "zigzag", "multi-room", "pick-and-place"]
-    for name in scenarios.PAPER:
-        assert schema.builtin_path(name).is_file()
-        assert scenarios.get(name).source.endswith(f"paper/{name}.toml")
-    pnp = scenarios.get("pick-and-place")
+    assert list(builtin.SCENARIOS) == ["clockwise", "zigzag", "multi-room", "pick-and-place"]
+    for name in builtin.PAPER:
+        assert shipped.builtin_path(name).is_file()
+        assert builtin.get(name).source.endswith(f"paper/{name}.toml")
+    pnp = builtin.get("pick-and-place")
     assert isinstance(pnp.script[0], Goto) and isinstance(pnp.script[0].points[0], Toward)
     assert isinstance(pnp.script[1], Grip)
     assert any(isinstance(p.begins, Near) for p in pnp.parts)
     # The clockwise corners keep the label: don't-cares, not boundaries.
-    cw = scenarios.get("clockwise")
+    cw = builtin.get("clockwise")
     assert [cw.dont_care(i) for i in range(len(cw.parts))] == [False, False, True, True, True]
 
 
@@ -159,7 +159,7 @@ def test_sees_trigger_needs_a_known_box(tmp_path: Path) -> None:
 
 
 def test_every_shipped_suite_file_loads_and_has_unique_names() -> None:
-    paths = schema.suite_paths()
+    paths = shipped.suite_paths()
     loaded = [schema.load(p) for p in paths]
     names = [s.name for s in loaded]
     assert len(set(names)) == len(names) >= 15

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from protocol.errors import ApprenticeError
-from services.demo.score import match, score
+from services.demo.evaluation.score import match, score
 
 
 def test_perfect_and_within_margin() -> None:

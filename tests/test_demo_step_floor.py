@@ -9,7 +9,9 @@ import pytest
 
 from protocol.errors import ApprenticeError
 from protocol.featurelog import read_log
-from services.demo.cli import DemoConfig, parse, run, segmenter_flags
+from services.demo.cli import parse
+from services.demo.config import DemoConfig
+from services.demo.runner.scenario import run, segmenter_flags
 
 
 def test_flag_selects_the_option_and_the_segmenter_flags() -> None:

@@ -10,8 +10,9 @@ from pathlib import Path
 import pytest
 
 from protocol.errors import ApprenticeError
-from services.demo import suite
-from services.demo.cli import DemoConfig, parse
+from services.demo.cli import parse
+from services.demo.config import DemoConfig
+from services.demo.runner import suite
 
 
 def test_jobs_are_scenarios_times_seeds_and_names_must_differ(tmp_path: Path) -> None:

@@ -9,10 +9,11 @@ import pytest
 import zenoh
 
 from protocol import keys
+from protocol.bus.client import query_map, start_demo, wait_alive
 from protocol.errors import ApprenticeError
 from protocol.messages import Boundary, CommandReply, DemoCommand, DemoSummary, encode
 from protocol.session import JSON
-from services.demo.teacher import _Bus, query_map, start_demo, wait_alive
+from services.demo.runner.teacher import _Bus
 
 
 def _boundary(index: int, t: float) -> Boundary:

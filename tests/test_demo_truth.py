@@ -5,9 +5,9 @@ from __future__ import annotations
 import math
 
 from protocol.messages import GripperState, Point, Pose2D, RobotState
-from services.demo import route
-from services.demo.scenarios import Done, Enters, Goto, Part, Scenario, Sees, Wait
-from services.demo.teacher import _Truth
+from services.demo.runner import preview
+from services.demo.scenario.model import Done, Enters, Goto, Part, Scenario, Sees, Wait
+from services.demo.truth import Truth
 from sim import types as st
 from sim.navigation import PASS_RADIUS
 from sim.simulation import Simulation
@@ -41,7 +41,7 @@ def _scenario(parts: tuple[Part, ...], script: tuple[Goto | Wait, ...] = ()) -> 
 def test_sees_fires_when_the_box_enters_range_and_field_of_view() -> None:
     box = Point(5.0, 0.0)
     scenario = _scenario((Part("search"), Part("approach", Sees("red-1", after="a"))))
-    truth = _Truth(scenario, base_tasks=0, places={"red-1": box})
+    truth = Truth(scenario, base_tasks=0, places={"red-1": box})
     feed = [
         (1.0, 0.0, 0.0, 0.0, 1),  # 5 m away, straight ahead: out of range
         (2.0, 1.5, 0.0, math.pi / 2, 1),  # 3.5 m but facing north: out of view
@@ -59,7 +59,7 @@ def test_region_task_and_dont_care_events_in_order() -> None:
     scenario = _scenario(
         (Part("corridor"), Part("wall", Enters(xmin=1.5)), Part("wall", Done("b")))
     )
-    truth = _Truth(scenario, base_tasks=5)
+    truth = Truth(scenario, base_tasks=5)
     for t, x, done in [(0.0, 0.0, 5), (1.0, 1.0, 6), (2.0, 1.6, 6), (3.0, 2.0, 7)]:
         truth.feed(_state(t, x, 1.0, 0.0, done))
     assert [(e.t, e.before, e.after, e.dont_care) for e in truth.events] == [
@@ -84,7 +84,7 @@ def test_dry_run_fires_every_builtin_trigger_kind_in_the_simulation() -> None:
         expected="",
         start=(4.2, 4.0, math.pi / 2),
     )
-    run = route.dry_run(scenario)
+    run = preview.dry_run(scenario)
     assert not run.warnings, run.warnings
     seen, corner = run.truth
     assert seen.after == "approach" and not seen.dont_care

@@ -17,8 +17,10 @@ SIM = Path(__file__).resolve().parents[1] / "sim"
 FORBIDDEN = ("protocol", "zenoh", "msgspec", "services", "tui")
 
 
-def forbidden_imports(source: str, filename: str = "<source>") -> list[tuple[int, str]]:
-    """``(line, module)`` of every import of a :data:`FORBIDDEN` package in ``source``."""
+def forbidden_imports(
+    source: str, filename: str = "<source>", forbidden: tuple[str, ...] = FORBIDDEN
+) -> list[tuple[int, str]]:
+    """``(line, module)`` of every import of a ``forbidden`` package in ``source``."""
     found: list[tuple[int, str]] = []
     for node in ast.walk(ast.parse(source, filename)):
         modules: list[str] = []
@@ -34,7 +36,7 @@ def forbidden_imports(source: str, filename: str = "<source>") -> list[tuple[int
             first = node.args[0]
             if name in ("import_module", "__import__") and isinstance(first, ast.Constant):
                 modules = [str(first.value)]
-        found += [(node.lineno, m) for m in modules if m.split(".")[0] in FORBIDDEN]
+        found += [(node.lineno, m) for m in modules if m.split(".")[0] in forbidden]
     return found
 
 

@@ -31,7 +31,7 @@ from test_up_support import (
 
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions
-from services.up import UpConfig, banner, parser
+from services.launch.up import UpConfig, banner, parser
 
 APPRENTICE = [sys.executable, "-m", "services.cli"]
 
@@ -70,7 +70,7 @@ def test_a_wildcard_listen_is_joined_on_loopback_secured_and_keeps_the_viewer_lo
 
 
 def test_children_get_their_own_identity_and_nothing_of_ours() -> None:
-    from services.up import child_env
+    from services.launch.up import child_env
 
     secured = UpConfig(secure=True, out=Path("/x"))
     env = child_env(secured, "segmenter")
@@ -91,8 +91,8 @@ def test_tls_listens_on_tls_and_needs_its_files(tmp_path: Path) -> None:
 
 
 def test_the_segmentation_flags_reach_the_segmenter() -> None:
+    from services.launch.up import config_from_args
     from services.segmenter.params import params_from_args
-    from services.up import config_from_args
 
     def segmenter(*flags: str) -> list[str]:
         return config_from_args(parser().parse_args(list(flags))).service_argv("segmenter", 0)

@@ -20,7 +20,7 @@ import psutil
 import pytest
 from test_up_support import gone, kill_all, wait_until
 
-from services.supervisor import ChildSpec, RestartPolicy, Supervisor
+from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
 
 
 def python(code: str) -> list[str]:
@@ -158,7 +158,7 @@ def test_environment_changes_reach_the_child(monkeypatch: pytest.MonkeyPatch) ->
 def test_a_supervisor_killed_with_sigkill_leaves_no_child() -> None:
     script = """
         import sys, time
-        from services.supervisor import ChildSpec, RestartPolicy, Supervisor
+        from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
         spec = ChildSpec("sleeper", lambda _: [sys.executable, "-c", "import time; time.sleep(60)"])
         supervisor = Supervisor([spec], RestartPolicy())
         supervisor.start()

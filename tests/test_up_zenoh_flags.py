@@ -17,7 +17,7 @@ from conftest import free_port
 
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, open_session, zenoh_config
-from services.up import UpConfig, config_from_args, parser, router_options
+from services.launch.up import UpConfig, config_from_args, parser, router_options
 
 
 def up_config(argv: list[str]) -> UpConfig:

@@ -1,6 +1,8 @@
-"""The paper's four demonstrations, scripted, run end to end over Zenoh and scored.
+"""The paper's four demonstrations (and the suite), scripted, run end to end over Zenoh and scored.
 
-``scenarios`` holds them as data, ``teacher`` drives one over the bus, ``orchestrate``
-starts the services, ``score``/``baselines`` measure the result, ``figures`` and
-``report`` write it down, ``cli`` is ``apprentice demo``.
+``scenario`` holds them as data (the types, the TOML schema and loader, the shipped files),
+``truth`` is the ground-truth model a run records, ``runner`` drives a scenario over the
+bus (the scripted teacher), previews it in-process and runs the suite, ``evaluation``
+scores a run against its truth (the segmenter offline, the baselines) and writes the
+report and figures, ``cli`` is ``apprentice demo``.
 """

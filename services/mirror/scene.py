@@ -19,6 +19,7 @@ import rerun as rr
 from protocol.boxes import box_name
 from protocol.bus import Throttle
 from protocol.messages import (
+    GRASP_OFFSET,
     MAX_FEATURES,
     Boundary,
     Candidate,
@@ -41,7 +42,6 @@ from services.mirror import drawing
 from services.mirror.history import PoseHistory, SeriesHistory
 from services.mirror.paths import TIMELINE, RobotPaths
 from services.mirror.squares import BoundarySquares
-from sim.robot import GRASP_OFFSET
 
 log = logging.getLogger("apprentice.mirror")
 

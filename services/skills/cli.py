@@ -152,11 +152,11 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _teach(args: argparse.Namespace) -> int:
-    from services.demo import scenarios
+    from services.demo.scenario import builtin
     from services.segmenter.methods import METHODS
     from services.skills.teach import resolve, teach
 
-    names = list(scenarios.SCENARIOS) if args.scenarios == ["all"] else args.scenarios
+    names = list(builtin.SCENARIOS) if args.scenarios == ["all"] else args.scenarios
     chosen = [resolve(name) for name in names]  # an unknown name lists the valid ones
     if args.method is not None and args.method not in METHODS:
         raise ApprenticeError(

@@ -30,6 +30,7 @@ import zenoh
 
 from protocol import keys
 from protocol.bus import poll
+from protocol.bus.client import query_map, start_demo, wait_alive
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     DemoCommand,
@@ -43,8 +44,7 @@ from protocol.messages import (
     decode,
 )
 from protocol.session import ZenohOptions, open_session, request
-from services.demo import orchestrate
-from services.demo.teacher import query_map, start_demo, wait_alive
+from services.launch import orchestrate
 from services.skills.controllers import Context, Controller, fired
 from services.skills.recorder import ContextRecorder
 from services.skills.repertoire import DemoRecord, Repertoire
@@ -304,7 +304,7 @@ def perform_trial(
     """Start the services, perform ``task`` once, and judge it (module docstring)."""
     stop = stop or threading.Event()
     repertoire = Repertoire.load(store / "repertoire.json")
-    launch = orchestrate.Launch(
+    launch = orchestrate.DemoRun(
         world=task.world,
         out_dir=out_dir,
         robot=robot,

@@ -60,12 +60,11 @@ def variation(
     world: str, seed: int, move_boxes: float, move_m: float, move_deg: float
 ) -> list[str]:
     """Robot flags placing the boxes and the start of trial ``seed`` (seeded, reproducible)."""
-    from services.robot.translate import sim_errors
-    from sim.worlds import load
+    # Imported here: the robot's door to the worlds loads MuJoCo, only for a varied trial.
+    from services.robot.worlds import layout
 
     rng = random.Random(seed)
-    with sim_errors():  # an unknown world, as the project's error
-        base = load(world)
+    base = layout(world)  # an unknown world raises the project's error
     args: list[str] = []
     for obj in base.objects:
         radius, angle = move_boxes * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)

@@ -24,10 +24,12 @@ from protocol.bus import poll
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import SegmentLabel, decode
 from protocol.session import ZenohOptions, open_session
-from services.demo import orchestrate, scenarios
-from services.demo.route import scenario_places
-from services.demo.scenarios import Scenario
-from services.demo.teacher import TeacherConfig, TeacherResult, run_teacher
+from services.demo.runner.script import scenario_places
+from services.demo.runner.teacher import TeacherConfig, run_teacher
+from services.demo.scenario import builtin
+from services.demo.scenario.model import Scenario
+from services.demo.truth import TeacherResult
+from services.launch import orchestrate
 from services.skills.purity import Part
 from services.skills.repertoire import Repertoire
 from services.skills.service import SkillsConfig, run
@@ -49,10 +51,10 @@ class Taught:
 def resolve(name: str) -> Scenario:
     """A built-in scenario by name, or a scenario file (``*.toml``) by path."""
     if name.endswith(".toml"):
-        from services.demo import schema
+        from services.demo.scenario import schema
 
         return schema.load(Path(name))
-    return scenarios.get(name)
+    return builtin.get(name)
 
 
 def teach(
@@ -73,7 +75,7 @@ def teach(
             break
         scenario = resolve(name) if isinstance(name, str) else name
         label = scenario.name
-        launch = orchestrate.Launch(
+        launch = orchestrate.DemoRun(
             world=scenario.world,
             out_dir=store / "runs" / label,
             robot=robot,

@@ -1,6 +1,6 @@
-"""The bus kit: small helpers every service, the console and the tests share.
+"""Who is on the bus: liveliness tokens watched, asked once, and one writer per robot.
 
-Use these instead of writing the loop again:
+Part of the bus kit (:mod:`protocol.bus`, which lists every helper):
 
 - :func:`poll`: the one bounded wait for a condition (no bare sleeps elsewhere);
 - :class:`Throttle`: the one throttled logger (one warning per kind of trouble, then a
@@ -45,19 +45,15 @@ Every service declares a liveliness token (``keys.alive_key(robot, service)``):
 from __future__ import annotations
 
 import logging
-import queue
 import threading
-import time
-from collections import Counter, OrderedDict, deque
 from collections.abc import Callable, Iterable
 from types import TracebackType
-from typing import Any, Generic, TypeVar
 
 import zenoh
 
 from protocol import keys
-from protocol.errors import ApprenticeError, ProtocolError
-from protocol.messages import WorldMap, decode
+from protocol.bus.basics import Throttle, poll
+from protocol.errors import ApprenticeError
 
 #: The chunks under which zenoh-ext's advanced publishers and subscribers (declared with
 #: publisher or subscriber detection) put their liveliness tokens.
@@ -65,100 +61,6 @@ ADV_PUB = "@adv/pub"
 ADV_SUB = "@adv/sub"
 
 log = logging.getLogger("apprentice.bus")
-
-
-def poll(condition: Callable[[], bool], timeout: float, *, interval: float = 0.01) -> bool:
-    """Call ``condition`` every ``interval`` s until it holds or ``timeout`` s pass.
-
-    Returns whether it held; the last check is made at the deadline, so a condition that
-    comes true while the caller slept is not missed.
-    """
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if condition():
-            return True
-        time.sleep(interval)
-    return condition()
-
-
-def _advanced(session: zenoh.Session, key: str, chunk: str, timeout: float) -> set[str]:
-    def entity(token: str) -> str:
-        return "/".join(token.split(f"/{chunk}/", 1)[-1].split("/")[:2])
-
-    return alive_now(session, f"{key}/{chunk}/**", parse=entity, timeout=timeout)
-
-
-def advanced_publishers(session: zenoh.Session, key: str, *, timeout: float = 1.0) -> set[str]:
-    """Ids (``zid/eid``) of the advanced publishers on ``key`` that ``session`` sees now.
-
-    Only publishers declared with ``publisher_detection=True`` announce themselves (the
-    project's all do). Their tokens live under a verbatim ``@adv`` chunk after the key.
-    """
-    return _advanced(session, key, ADV_PUB, timeout)
-
-
-def advanced_subscribers(session: zenoh.Session, key: str, *, timeout: float = 1.0) -> set[str]:
-    """Ids of the advanced subscribers (``subscriber_detection=True``) whose key meets ``key``."""
-    return _advanced(session, key, ADV_SUB, timeout)
-
-
-def wait_for_publishers(
-    session: zenoh.Session, key: str, *, count: int = 1, timeout: float = 5.0
-) -> bool:
-    """Poll until ``session`` sees at least ``count`` advanced publishers on ``key``.
-
-    Zenoh 1.10's advanced subscriber can miss a publisher's cached history when it is
-    declared before that publisher's declarations reached its session; a subscriber that
-    must see the history waits for the publisher first. Returns whether it came in time.
-    """
-    return poll(
-        lambda: len(advanced_publishers(session, key, timeout=min(timeout, 1.0))) >= count,
-        timeout,
-        interval=0.02,
-    )
-
-
-class Throttle:
-    """One warning per kind of trouble, then at most one per ``interval`` s with a count.
-
-    Thread-safe (Zenoh callbacks run on several threads). It remembers at most
-    ``max_kinds`` kinds, forgetting the longest-quiet first, so kinds made of hostile
-    input (a key, a field) cannot grow it without bound.
-    """
-
-    def __init__(
-        self, logger: logging.Logger, interval: float = 10.0, *, max_kinds: int = 1024
-    ) -> None:
-        self._log = logger
-        self.interval = interval
-        self._max_kinds = max_kinds
-        self._last: OrderedDict[str, float] = OrderedDict()
-        self._suppressed: Counter[str] = Counter()
-        self._lock = threading.Lock()
-        self.total: Counter[str] = Counter()  # every warning asked for, logged or not
-
-    def warn(self, kind: str, message: str, now: float | None = None) -> bool:
-        """Log ``message`` unless a warning of ``kind`` went out less than ``interval`` ago.
-
-        ``now`` is a monotonic time (defaults to the clock). Returns whether it was logged.
-        """
-        now = time.monotonic() if now is None else now
-        with self._lock:
-            self.total[kind.split("/", 1)[0]] += 1
-            last = self._last.get(kind)
-            if last is not None and now - last < self.interval:
-                self._suppressed[kind] += 1
-                return False
-            count = self._suppressed.pop(kind, 0)
-            self._last[kind] = now
-            self._last.move_to_end(kind)
-            while len(self._last) > self._max_kinds:
-                old, _ = self._last.popitem(last=False)
-                self._suppressed.pop(old, None)
-        if message:  # an empty message: the caller prints it itself
-            suffix = f" ({count} more like it suppressed)" if count else ""
-            self._log.warning("%s%s", message, suffix)
-        return True
 
 
 #: Turns a token's key into the name the watcher keeps; raises for a key it refuses.
@@ -291,109 +193,41 @@ def alive_now(
     return found
 
 
-T = TypeVar("T")
+def _advanced(session: zenoh.Session, key: str, chunk: str, timeout: float) -> set[str]:
+    def entity(token: str) -> str:
+        return "/".join(token.split(f"/{chunk}/", 1)[-1].split("/")[:2])
+
+    return alive_now(session, f"{key}/{chunk}/**", parse=entity, timeout=timeout)
 
 
-class Inbox(Generic[T]):
-    """A FIFO from Zenoh callbacks to one worker, bounded by count and by bytes.
+def advanced_publishers(session: zenoh.Session, key: str, *, timeout: float = 1.0) -> set[str]:
+    """Ids (``zid/eid``) of the advanced publishers on ``key`` that ``session`` sees now.
 
-    :meth:`offer` checks both bounds *before* queueing and refuses (never blocks) what
-    does not fit: the item is counted in :attr:`dropped` and a throttled warning names
-    the inbox and the limit. The worker takes items with :meth:`get`.
+    Only publishers declared with ``publisher_detection=True`` announce themselves (the
+    project's all do). Their tokens live under a verbatim ``@adv`` chunk after the key.
     """
-
-    def __init__(
-        self,
-        name: str,
-        *,
-        max_items: int,
-        max_bytes: int,
-        throttle: Throttle | None = None,
-    ) -> None:
-        if max_items < 1 or max_bytes < 1:
-            raise ValueError(f"inbox {name}: bounds must be positive")
-        self.name = name
-        self.max_items = max_items
-        self.max_bytes = max_bytes
-        self._throttle = throttle or Throttle(log)
-        self._items: deque[tuple[T, int]] = deque()
-        self._bytes = 0
-        self._ready = threading.Condition(threading.Lock())
-        self.dropped = 0  # refused because full
-        self.accepted = 0
-
-    def __len__(self) -> int:
-        return len(self._items)
-
-    @property
-    def bytes(self) -> int:
-        """Bytes held now (as the producers declared them)."""
-        return self._bytes
-
-    def offer(self, item: T, size: int = 0) -> bool:
-        """Queue ``item`` of ``size`` bytes if both bounds allow; False (counted) if not."""
-        with self._ready:
-            if len(self._items) >= self.max_items or self._bytes + size > self.max_bytes:
-                self.dropped += 1
-                dropped, held, count = self.dropped, self._bytes, len(self._items)
-                full = False
-            else:
-                self._items.append((item, size))
-                self._bytes += size
-                self.accepted += 1
-                self._ready.notify()
-                full = True
-        if not full:
-            self._throttle.warn(
-                f"inbox/{self.name}",
-                f"inbox {self.name} full ({count} of {self.max_items} items, {held} of "
-                f"{self.max_bytes} bytes): dropped a {size}-byte item ({dropped} dropped so "
-                "far); the worker is behind or the bus is flooded",
-            )
-        return full
-
-    def get(self, timeout: float | None = None) -> T:
-        """The oldest item; waits up to ``timeout`` s, then raises ``queue.Empty``."""
-        with self._ready:
-            if not self._items and not self._ready.wait_for(lambda: bool(self._items), timeout):
-                raise queue.Empty
-            item, size = self._items.popleft()
-            self._bytes -= size
-            return item
-
-    def get_nowait(self) -> T:
-        """The oldest item, or ``queue.Empty`` at once."""
-        return self.get(timeout=0.0)
-
-    def drain(self, limit: int | None = None) -> list[T]:
-        """Up to ``limit`` items (all if ``None``) at once, oldest first, without waiting."""
-        with self._ready:
-            n = len(self._items) if limit is None else min(limit, len(self._items))
-            out = [self._items.popleft() for _ in range(n)]
-            self._bytes -= sum(size for _, size in out)
-        return [item for item, _ in out]
+    return _advanced(session, key, ADV_PUB, timeout)
 
 
-def payload_of(sample: zenoh.Sample | zenoh.Query, limit: int) -> bytes | None:
-    """The payload's bytes, or ``None`` (without copying it) when longer than ``limit``."""
-    payload = sample.payload
-    if payload is None:
-        return b""
-    if len(payload) > limit:
-        return None
-    return payload.to_bytes()
+def advanced_subscribers(session: zenoh.Session, key: str, *, timeout: float = 1.0) -> set[str]:
+    """Ids of the advanced subscribers (``subscriber_detection=True``) whose key meets ``key``."""
+    return _advanced(session, key, ADV_SUB, timeout)
 
 
-def exact_key_problem(query: zenoh.Query, key: str) -> str | None:
-    """Why ``query`` must be refused for not naming ``key`` exactly, or ``None``.
+def wait_for_publishers(
+    session: zenoh.Session, key: str, *, count: int = 1, timeout: float = 5.0
+) -> bool:
+    """Poll until ``session`` sees at least ``count`` advanced publishers on ``key``.
 
-    A query on ``apprentice/@v2/*/cmd/demo`` reaches every robot's queryable at once: a
-    command must name one robot (a ``*`` once ended every robot's demonstration).
+    Zenoh 1.10's advanced subscriber can miss a publisher's cached history when it is
+    declared before that publisher's declarations reached its session; a subscriber that
+    must see the history waits for the publisher first. Returns whether it came in time.
     """
-    asked = str(query.key_expr)
-    if asked == key:
-        return None
-    return f"commands must name one robot: asked on {asked!r}, this queryable serves {key!r}"
+    return poll(
+        lambda: len(advanced_publishers(session, key, timeout=min(timeout, 1.0))) >= count,
+        timeout,
+        interval=0.02,
+    )
 
 
 def _writer(key: str) -> str:
@@ -512,108 +346,3 @@ class WriterGuard:
         for robot in list(self._tokens):
             self.release(robot)
         self._watch.close()
-
-
-def get_one(
-    session: zenoh.Session,
-    key: str,
-    kind: Any,
-    *,
-    payload: bytes | None = None,
-    timeout: float = 2.0,
-    accept: Callable[[Any], str | None] | None = None,
-    throttle: Throttle | None = None,
-) -> Any | None:
-    """The first reply on ``key`` that decodes as ``kind`` and that ``accept`` does not refuse.
-
-    ``accept`` returns why a decoded reply is unusable (or ``None``); refused, undecodable
-    and error replies are skipped with a throttled warning, so a rogue reply cannot win
-    just by being first. ``None`` when no usable reply came within ``timeout``.
-    """
-    warn = throttle or Throttle(log)
-    # No consolidation: by default Zenoh keeps one reply per key, so a rogue reply could
-    # replace the real one unseen; this way every reply comes and is judged on its own.
-    replies = session.get(
-        key, payload=payload, timeout=timeout, consolidation=zenoh.ConsolidationMode.NONE
-    )
-    for reply in replies:
-        if reply.ok is None:
-            warn.warn(f"err/{key}", f"the query on {key} was answered with an error: skipped")
-            continue
-        try:
-            message = decode(reply.ok.payload.to_bytes(), kind)
-        except ProtocolError as exc:
-            warn.warn(f"malformed/{key}", f"a malformed reply on {key} skipped: {exc}")
-            continue
-        problem = accept(message) if accept is not None else None
-        if problem is not None:
-            warn.warn(f"refused/{key}", f"a reply on {key} refused: {problem}")
-            continue
-        return message
-    return None
-
-
-def fetch_map(
-    session: zenoh.Session,
-    robot: str,
-    *,
-    timeout: float = 2.0,
-    accept: Callable[[WorldMap], str | None] | None = None,
-    throttle: Throttle | None = None,
-) -> WorldMap | None:
-    """The robot's :class:`WorldMap`: the first reply that decodes, names ``robot`` and
-    passes ``accept`` (see :func:`get_one`); ``None`` if none came within ``timeout``."""
-
-    def check(world: WorldMap) -> str | None:
-        if world.robot != robot:
-            return f"the map names robot {world.robot!r}, expected {robot!r}"
-        return accept(world) if accept is not None else None
-
-    found = get_one(
-        session, keys.map_key(robot), WorldMap, timeout=timeout, accept=check, throttle=throttle
-    )
-    return found if isinstance(found, WorldMap) else None
-
-
-def wait_for_map(
-    session: zenoh.Session,
-    robot: str,
-    *,
-    timeout: float | None = None,
-    retry: float = 1.0,
-    query_timeout: float = 2.0,
-    stop: threading.Event | None = None,
-    accept: Callable[[WorldMap], str | None] | None = None,
-    check: Callable[[], None] | None = None,
-    on_miss: Callable[[int], None] | None = None,
-    throttle: Throttle | None = None,
-) -> WorldMap | None:
-    """Ask for ``robot``'s map (:func:`fetch_map`) once every ``retry`` s until one comes.
-
-    Gives up (``None``) when ``stop`` is set or ``timeout`` s pass (``None``: never).
-    Before each attempt ``check()`` runs (it may raise to give up, e.g. a child process
-    died); after each miss ``on_miss(attempt)`` can say whom we wait for. Blocks: call it
-    from a worker thread, never from a Zenoh callback.
-    """
-    deadline = None if timeout is None else time.monotonic() + timeout
-    stop = stop or threading.Event()
-    warn = throttle or Throttle(log)
-    attempt = 0
-    while not stop.is_set():
-        if check is not None:
-            check()
-        began = time.monotonic()
-        left = query_timeout if deadline is None else min(query_timeout, deadline - began)
-        if left <= 0:
-            return None
-        attempt += 1
-        world = fetch_map(session, robot, timeout=left, accept=accept, throttle=warn)
-        if world is not None:
-            return world
-        if on_miss is not None:
-            on_miss(attempt)
-        pause = retry - (time.monotonic() - began)
-        if deadline is not None:
-            pause = min(pause, deadline - time.monotonic())
-        stop.wait(max(0.0, pause))
-    return None

@@ -26,7 +26,7 @@ import zenoh
 
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, open_session
-from services import launcher
+from services.launch import launcher
 
 log = logging.getLogger("apprentice.demo")
 
@@ -42,7 +42,7 @@ def free_port() -> int:
 
 
 @dataclass(frozen=True)
-class Launch:
+class DemoRun:
     """What to start for one scenario run."""
 
     world: str
@@ -58,7 +58,7 @@ class Launch:
     robot_args: tuple[str, ...] = ()
 
     def stack(self, endpoint: str) -> launcher.Launch:
-        """The :class:`services.launcher.Launch` of this run, on the demo's own bus."""
+        """The :class:`services.launch.launcher.Launch` of this run, on the demo's own bus."""
         return launcher.Launch(
             endpoint=endpoint,
             mode="peer",
@@ -115,7 +115,7 @@ class Running:
 
 
 @contextlib.contextmanager
-def start(launch: Launch, in_process: bool = False) -> Iterator[Running]:
+def start(launch: DemoRun, in_process: bool = False) -> Iterator[Running]:
     """Start the services of ``launch``; stop them all (cleanly, in reverse) on exit."""
     launch.out_dir.mkdir(parents=True, exist_ok=True)
     endpoint = f"tcp/127.0.0.1:{free_port()}"
@@ -149,7 +149,7 @@ def _start_process(running: Running, name: str, argv: list[str], log_dir: Path) 
 
 
 def _start_thread(running: Running, name: str, argv: list[str]) -> None:
-    from services.demo import inprocess
+    from services.launch import inprocess
 
     stop = threading.Event()
     session_opts, run = inprocess.prepare(name, argv)

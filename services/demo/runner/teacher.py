@@ -11,23 +11,21 @@ and the segmenter's summary from the bus.
 from __future__ import annotations
 
 import logging
-import math
 import queue
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import zenoh
 import zenoh.ext
 
 from protocol import keys
-from protocol.bus import Presence, poll, service_name, wait_for_map
+from protocol.bus.client import query_map, start_demo, wait_alive
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     Boundary,
-    CommandReply,
     DemoCommand,
     DemoEnded,
     DemoEvent,
@@ -38,12 +36,12 @@ from protocol.messages import (
     RobotState,
     SegmentStream,
     WaypointsCommand,
-    WorldMap,
     decode,
 )
-from protocol.session import JSON, request
-from services.demo.route import resolve, script_commands
-from services.demo.scenarios import Done, Enters, Near, Scenario, Sees
+from protocol.session import request
+from services.demo.runner.script import script_commands
+from services.demo.scenario.model import Scenario
+from services.demo.truth import TeacherResult, Truth
 
 log = logging.getLogger("apprentice.demo")
 
@@ -69,40 +67,6 @@ class TeacherConfig:
     run_timeout: float = 900.0
     summary_timeout: float = 30.0
     services: tuple[str, ...] = ("robot", "features", "segmenter")
-
-
-@dataclass
-class TruthEvent:
-    """A ground-truth event at sim time ``t``: the labeled behavior changes.
-
-    With ``dont_care`` the label stays the same (``before == after``, say a corner turned
-    while following the same wall): not a boundary, and a boundary found near it is
-    neither a hit nor a false positive.
-    """
-
-    t: float
-    before: str
-    after: str
-    trigger: str
-    dont_care: bool = False
-
-
-@dataclass
-class TeacherResult:
-    """Everything one scripted run produced."""
-
-    scenario: str
-    demo: str
-    t_start: float
-    t_end: float
-    truth: list[TruthEvent]
-    parts: list[tuple[str, float, float]]
-    path: list[tuple[float, float, float, float]]  # (t, x, y, theta)
-    boundaries: list[Boundary]
-    summary: DemoSummary | None
-    log_path: str | None
-    world_map: WorldMap
-    warnings: list[str] = field(default_factory=list)
 
 
 class _Bus:
@@ -190,117 +154,11 @@ class _Bus:
             sub.undeclare()
 
 
-def query_map(
-    session: zenoh.Session, robot: str, timeout: float, check: Callable[[], None] | None = None
-) -> WorldMap:
-    """Ask the robot service for its map, retrying until it answers or ``timeout`` passes."""
-    world = wait_for_map(session, robot, timeout=timeout, retry=0.1, check=check)
-    if world is None:
-        raise ApprenticeError(
-            f"the robot {robot!r} did not answer its map within {timeout:g} s (an error or "
-            "malformed reply, if one came, is in the log)"
-        )
-    return world
-
-
-def wait_alive(
-    session: zenoh.Session,
-    robot: str,
-    services: tuple[str, ...],
-    timeout: float,
-    check: Callable[[], None] | None = None,
-) -> None:
-    """Wait until every service in ``services`` has its liveliness token on the bus.
-
-    ``check()`` runs every poll and may raise to give up (a child process died).
-    """
-
-    def ready() -> bool:
-        if check is not None:
-            check()
-        return not presence.missing(services)
-
-    with Presence(session, keys.alive_key(robot), parse=service_name) as presence:
-        if poll(ready, timeout, interval=0.1):
-            return
-        missing = presence.missing(services)
-    raise ApprenticeError(
-        f"services not on the bus after {timeout:g} s: {', '.join(missing)} (robot {robot!r})"
-    )
-
-
 def _accept(session: zenoh.Session, robot: str, command: str, message: object) -> str | None:
     reply = request(session, keys.cmd_key(robot, command), message)
     if not reply.accepted:
         raise ApprenticeError(f"the {command} command was refused: {reply.reason}")
     return reply.demo
-
-
-class _Truth:
-    """Fires the scenario's part triggers, in order, from the state stream."""
-
-    def __init__(
-        self, scenario: Scenario, base_tasks: int, places: Mapping[str, Point] | None = None
-    ) -> None:
-        self.scenario = scenario
-        self.places = dict(places or {})
-        self.ends = scenario.step_task_ends()
-        self.base = base_tasks
-        self.next = 1
-        self.events: list[TruthEvent] = []
-
-    @property
-    def label(self) -> str:
-        return self.scenario.parts[self.next - 1].label
-
-    def feed(self, state: RobotState) -> None:
-        # One state can fire several triggers in a row (a step that ends where a region starts).
-        parts = self.scenario.parts
-        while self.next < len(parts):
-            trigger = parts[self.next].begins
-            if isinstance(trigger, Done):
-                fired = state.tasks_done - self.base >= self.ends[trigger.step]
-                what = f"step {trigger.step!r} done"
-            elif isinstance(trigger, Enters):
-                fired = trigger.contains(state.pose.x, state.pose.y)
-                what = "entered " + _region_text(trigger)
-            elif isinstance(trigger, Near):
-                p = self.places[trigger.place]
-                fired = math.hypot(state.pose.x - p.x, state.pose.y - p.y) <= trigger.radius
-                if trigger.after is not None:
-                    fired = fired and state.tasks_done - self.base >= self.ends[trigger.after]
-                what = f"within {trigger.radius:g} m of {trigger.place}"
-            elif isinstance(trigger, Sees):
-                fired = _in_view(state, self.places[trigger.box], trigger)
-                if trigger.after is not None:
-                    fired = fired and state.tasks_done - self.base >= self.ends[trigger.after]
-                what = f"{trigger.box} in view"
-            else:  # pragma: no cover - Scenario.check refuses this
-                raise ApprenticeError(f"part {parts[self.next].label!r} has no trigger")
-            if not fired:
-                return
-            before, after = parts[self.next - 1].label, parts[self.next].label
-            self.events.append(TruthEvent(state.t, before, after, what, before == after))
-            self.next += 1
-
-
-def _in_view(state: RobotState, box: Point, trigger: Sees) -> bool:
-    """Whether ``box`` lies within the camera's range and field of view from the pose."""
-    dx, dy = box.x - state.pose.x, box.y - state.pose.y
-    if math.hypot(dx, dy) > trigger.range:
-        return False
-    bearing = math.atan2(dy, dx) - state.pose.theta
-    bearing = (bearing + math.pi) % (2 * math.pi) - math.pi
-    return abs(bearing) <= math.radians(trigger.fov) / 2
-
-
-def _region_text(region: Enters) -> str:
-    bits = []
-    for name in ("xmin", "xmax", "ymin", "ymax"):
-        value = getattr(region, name)
-        if value is not None:
-            bits.append(f"{name[0]} {'>=' if name.endswith('min') else '<='} {value:g}")
-    return " and ".join(bits) or "anywhere"
 
 
 def run_teacher(
@@ -322,7 +180,7 @@ def run_teacher(
         world_map = query_map(session, robot, config.discovery_timeout, check)
         wait_alive(session, robot, config.services, config.discovery_timeout, check)
         first = _first_state(bus, config.discovery_timeout)
-        truth = _Truth(scenario, first.tasks_done, places)
+        truth = Truth(scenario, first.tasks_done, places)
         total = scenario.task_count()
         demo = start_demo(
             session,
@@ -451,36 +309,6 @@ def run_teacher(
         bus.close()
 
 
-def start_demo(
-    session: zenoh.Session,
-    robot: str,
-    command: DemoCommand,
-    timeout: float,
-    *,
-    request_timeout: float = 5.0,
-    what: str = "the demo command",
-) -> CommandReply:
-    """Send ``command`` on ``cmd/demo``, again every 0.1 s while the refusal is retryable
-    (a feature service still waiting for the map, nobody serving yet), up to ``timeout`` s.
-
-    Returns the accepting reply; raises :class:`ApprenticeError` saying why ``what`` was
-    refused (at once for a refusal that is not retryable).
-    """
-    key = keys.cmd_key(robot, "demo")
-    last = CommandReply(accepted=False, reason="not sent")
-
-    def accepted() -> bool:
-        nonlocal last
-        last = request(session, key, command, timeout=request_timeout)
-        if not last.accepted and not last.retryable:
-            raise ApprenticeError(f"{what} was refused: {last.reason}")
-        return last.accepted
-
-    if not poll(accepted, timeout, interval=0.1):
-        raise ApprenticeError(f"{what} was refused for {timeout:g} s: {last.reason}")
-    return last
-
-
 def _first_state(bus: _Bus, timeout: float) -> RobotState:
     try:
         return bus.states.get(timeout=timeout)
@@ -509,12 +337,4 @@ def _send_script(
     return len(first.points) if isinstance(first, WaypointsCommand) else 1
 
 
-__all__ = [
-    "JSON",
-    "Progress",
-    "TeacherConfig",
-    "TeacherResult",
-    "TruthEvent",
-    "resolve",
-    "run_teacher",
-]
+__all__ = ["Progress", "TeacherConfig", "run_teacher"]

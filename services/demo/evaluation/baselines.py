@@ -18,8 +18,8 @@ The baselines:
   with the ``l2`` cost, ``min_size`` = the segmenter's window (5 samples), ``jump`` = 1;
   **Window** with the ``l2`` cost, width = the paper's tolerance (4 s) in samples
   rounded to an even number, same ``min_size`` and ``jump``.
-* ``class``: ClaSS, streaming ClaSP from claspy (:mod:`services.demo.class_baseline`).
-* ``bocpd``: Bayesian online change-point detection (:mod:`services.demo.bocpd`), one
+* ``class``: ClaSS, streaming ClaSP from claspy (:mod:`services.demo.evaluation.class_baseline`).
+* ``bocpd``: Bayesian online change-point detection (:mod:`services.demo.evaluation.bocpd`), one
   run length over all channels.
 
 The sample rate is read from the frame times (the median spacing). Nothing here is tuned
@@ -37,8 +37,8 @@ import numpy as np
 import ruptures
 
 from protocol.messages import FeatureFrame, FeatureSpec
-from services.demo import class_baseline
-from services.demo.bocpd import BOCPD
+from services.demo.evaluation import class_baseline
+from services.demo.evaluation.bocpd import BOCPD
 
 NOISE_FLOOR = 1e-3
 MIN_SIZE = 5
@@ -52,7 +52,7 @@ SIGNAL_RULE = (
     "divided by MAD(diff)*1.4826/sqrt(2) (floor 1e-3)"
 )
 
-#: BOCPD's stated parameters (see :mod:`services.demo.bocpd` for the change-point rule).
+#: BOCPD's stated parameters (see :mod:`services.demo.evaluation.bocpd` for the change-point rule).
 BOCPD_EXPECTED_RUN_SECONDS = 20.0
 BOCPD_MAX_RUNS = 100
 

@@ -1,7 +1,7 @@
 """The suite: many scenario files x seeds, recorded once, scored offline by every method.
 
 ``apprentice demo --suite --out DIR`` runs every shipped suite scenario
-(``scenario_files/suite/*.toml``) with each of its seeds, two runs at a time, each run
+(``scenario/files/suite/*.toml``) with each of its seeds, two runs at a time, each run
 the real services over loopback Zenoh exactly as ``apprentice demo --in-process`` runs
 one (the services as threads of the worker: the same feature logs as processes). Each
 run writes ``DIR/<scenario>/seed-<k>/``: the feature log, ``ground_truth.json``
@@ -31,11 +31,14 @@ from typing import Any
 
 from protocol.errors import ApprenticeError
 from protocol.featurelog import read_log
-from services.demo import evaluate as evaluation
-from services.demo import report, schema
-from services.demo.evaluate import MethodScore, median, percentile
-from services.demo.score import Score
-from services.demo.teacher import TruthEvent
+from services.demo.evaluation import evaluate as evaluation
+from services.demo.evaluation import report
+from services.demo.evaluation.evaluate import MethodScore, median, percentile
+from services.demo.evaluation.score import Score
+from services.demo.runner.scenario import run_scenario
+from services.demo.scenario import schema, shipped
+from services.demo.truth import TruthEvent
+from services.logs import setup_logging
 
 log = logging.getLogger("apprentice.demo")
 
@@ -109,8 +112,6 @@ _warm: threading.Thread | None = None
 
 def _record(job: Job, config: Any) -> tuple[str, int, float, list[str]]:
     """Worker: record one job (runs in a worker process); ``(name, seed, wall s, warnings)``."""
-    from services.logs import setup_logging
-
     setup_logging("WARNING")
     global _warm
     if _warm is None:  # once per worker process: overlap the baselines' compile with its first run
@@ -131,8 +132,6 @@ def _record(job: Job, config: Any) -> tuple[str, int, float, list[str]]:
 
 
 def _record_once(job: Job, config: Any) -> tuple[str, int, float, list[str]]:
-    from services.demo.cli import run_scenario
-
     scenario = schema.load(job.path)
     started = time.monotonic()
     methods = evaluation.all_methods(config.methods) if config.methods else None
@@ -194,7 +193,7 @@ def record(
 def run_suite(config: Any, stop: threading.Event) -> Summary:
     """``apprentice demo --suite``: record every suite scenario x seed, then score offline."""
     started = time.monotonic()
-    paths = list(config.files) or schema.suite_paths()
+    paths = list(config.files) or shipped.suite_paths()
     jobs = jobs_for(paths, config.out)
     # --resume: a recorded run is deterministic for its seed, so one already scored is
     # kept and only the missing ones are recorded (after an interrupted suite).

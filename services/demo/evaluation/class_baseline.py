@@ -3,7 +3,7 @@
 The rule, the same for every log:
 
 * **signal**: the noise-scaled channels the ruptures baselines see
-  (:func:`services.demo.baselines.signal`: normalized by declared range, null -> 1.0,
+  (:func:`services.demo.evaluation.baselines.signal`: normalized by declared range, null -> 1.0,
   divided by the channel's noise level);
 * **per channel**: ``claspy.streaming.segmentation.StreamingClaSPSegmentation`` with its
   sliding window one whole demonstration long (``n_timepoints`` = 300 s of samples) and

@@ -9,7 +9,7 @@ miss one not connected yet), and other shells (``apprentice console``, ``apprent
 watch``) join by connecting to the same endpoint.
 It says "ready" once every service's liveliness token is on the bus, restarts a child
 that dies (``--max-restarts``, with doubling backoff), and on Ctrl-C or SIGTERM stops
-them all: SIGTERM, then SIGKILL after ``--grace`` seconds (see :mod:`services.supervisor`).
+them all: SIGTERM, then SIGKILL after ``--grace`` seconds (see :mod:`services.launch.supervisor`).
 """
 
 from __future__ import annotations
@@ -32,10 +32,10 @@ from protocol import cli_flags, keys, security
 from protocol.bus import Presence, service_name
 from protocol.errors import ApprenticeError
 from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
-from services import launcher
+from services.launch import launcher
+from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
 from services.logs import add_log_level_argument, setup_logging
 from services.segmenter.params import add_param_arguments, params_from_args
-from services.supervisor import ChildSpec, RestartPolicy, Supervisor
 from services.watch import HelpFormatter
 
 log = logging.getLogger("apprentice.up")
@@ -381,7 +381,8 @@ def _watch(
 
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``apprentice up``."""
-    from sim.worlds import WORLDS  # imports MuJoCo: only when up really runs
+    # Imported here: the robot's door to the worlds loads MuJoCo, only when up really runs.
+    from services.robot.worlds import world_names
 
     p = argparse.ArgumentParser(
         prog="apprentice up",
@@ -391,7 +392,9 @@ def parser() -> argparse.ArgumentParser:
         "on Ctrl-C or SIGTERM.",
         formatter_class=HelpFormatter,
     )
-    p.add_argument("--world", choices=list(WORLDS), default="single-room", help="world to load")
+    p.add_argument(
+        "--world", choices=list(world_names()), default="single-room", help="world to load"
+    )
     p.add_argument("--robot", default="r1", metavar="ID", help="robot id")
     p.add_argument(
         "-l",

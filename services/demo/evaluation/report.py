@@ -7,8 +7,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from protocol.messages import to_builtins
-from services.demo import baselines
-from services.demo.evaluate import MethodScore, Outcome, median, percentile
+from services.demo.evaluation import baselines
+from services.demo.evaluation.evaluate import MethodScore, Outcome, median, percentile
 
 
 def truth_json(outcome: Outcome) -> dict[str, object]:

@@ -11,7 +11,7 @@ and the behavior label of each part of the demonstration. A part begins when its
 (:class:`Sees`). The ground truth is the simulation times at which those triggers fire,
 recorded by the teacher from the state stream.
 
-Ground-truth conventions (the same in ``docs`` and in :mod:`services.demo.schema`):
+Ground-truth conventions (the same in ``docs`` and in :mod:`services.demo.scenario.schema`):
 
 * a **boundary** is a change of behavior label;
 * a part whose label equals the label before it (a corner turned while following the
@@ -19,15 +19,15 @@ Ground-truth conventions (the same in ``docs`` and in :mod:`services.demo.schema
   counts neither as a hit nor as a false positive;
 * a trigger marks the moment the behavior changes, not the moment a sensor notices it.
 
-Scenarios are written as TOML files (:mod:`services.demo.schema`); the paper's four
-ship in the package (``services/demo/scenario_files/paper``) and load through the same
+Scenarios are written as TOML files (:mod:`services.demo.scenario.schema`); the paper's four
+ship in the package (``services/demo/scenario/files/paper``) and load through the same
 loader as a user's file. Their geometry was laid out against the world maps so that the
 events the paper describes happen; it was never adjusted to a segmenter's output.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -241,42 +241,3 @@ class Scenario:
                     f"scenario {self.name!r}: part {part.label!r} waits for step "
                     f"{step!r}, expected one of {', '.join(sorted(names))}"
                 )
-
-
-#: The paper's four, in report order (files in ``scenario_files/paper``).
-PAPER = ("clockwise", "zigzag", "multi-room", "pick-and-place")
-
-
-class _BuiltIns(Mapping[str, Scenario]):
-    """The built-in scenarios by name, loaded from their files on first use."""
-
-    def __init__(self) -> None:
-        self._loaded: dict[str, Scenario] | None = None
-
-    def _all(self) -> dict[str, Scenario]:
-        if self._loaded is None:
-            from services.demo import schema
-
-            self._loaded = {name: schema.load(schema.builtin_path(name)) for name in PAPER}
-        return self._loaded
-
-    def __getitem__(self, name: str) -> Scenario:
-        return self._all()[name]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(PAPER)
-
-    def __len__(self) -> int:
-        return len(PAPER)
-
-
-SCENARIOS: Mapping[str, Scenario] = _BuiltIns()
-
-
-def get(name: str) -> Scenario:
-    """The built-in scenario called ``name``; an unknown name lists the valid ones."""
-    if name not in PAPER:
-        raise ApprenticeError(
-            f"unknown scenario {name!r}: expected one of {', '.join(PAPER)} or 'all'"
-        )
-    return SCENARIOS[name]

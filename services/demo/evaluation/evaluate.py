@@ -2,7 +2,7 @@
 
 The feature log is segmented offline by every segmentation method (the default first,
 then ``paper`` and the other named methods, all the same streaming code the live
-service runs) and by every baseline of :data:`services.demo.baselines.BASELINES`; each
+service runs) and by every baseline of :data:`services.demo.evaluation.baselines.BASELINES`; each
 result is scored against the ground truth within the margin, don't-care events
 excluded. The method the live segmenter ran is also compared with what it published:
 offline equals online.
@@ -25,11 +25,11 @@ from typing import Any
 from protocol.errors import ApprenticeError
 from protocol.featurelog import read_log
 from protocol.messages import FeatureFrame, FeatureLogHeader, FeatureSpec, SegmenterParams
-from services.demo import baselines
-from services.demo.figures import CandidateMark
-from services.demo.scenarios import Scenario
-from services.demo.score import Score, score
-from services.demo.teacher import TeacherResult, TruthEvent
+from services.demo.evaluation import baselines
+from services.demo.evaluation.figures import CandidateMark
+from services.demo.evaluation.score import Score, score
+from services.demo.scenario.model import Scenario
+from services.demo.truth import TeacherResult, TruthEvent
 from services.segmenter import methods
 from services.segmenter.core import Segmenter
 
@@ -166,7 +166,7 @@ def _baseline_runner(baseline: Any) -> Runner:
 
 
 def baseline_registry() -> dict[str, Any]:
-    """``BASELINES`` of :mod:`services.demo.baselines` (name -> object with ``.run``)."""
+    """``BASELINES`` of :mod:`services.demo.evaluation.baselines` (name -> object with ``.run``)."""
     return dict(baselines.BASELINES)
 
 

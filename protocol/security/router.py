@@ -1,48 +1,18 @@
-"""Who may use the bus, and for what: Zenoh user/password, access control and TLS.
-
-Off loopback the bus is authenticated and access-controlled. The router holds a
-dictionary of ``user:password`` lines (``transport/auth/usrpwd/dictionary_file``) and an
-access-control list (:func:`access_control`) keyed by those user names:
-
-- every identity may subscribe (and read the history caches and ``map``);
-- each service identity may put only its own keys, serve only its own queryables and
-  declare only its own liveliness token (:data:`IDENTITIES`);
-- only ``console`` and ``teacher`` (the scripted teacher, ``apprentice perform``) may
-  query ``cmd/*`` and ``skills/cmd/*``;
-- ``watcher`` (``apprentice watch``, ``apprentice health``, dashboards) only subscribes.
-
-Clients take their identity from the environment, never from an image or a command line
-visible in ``ps``: ``APPRENTICE_ZENOH_USER`` and ``APPRENTICE_ZENOH_PASSWORD_FILE`` (or
-``APPRENTICE_ZENOH_PASSWORD``); TLS is on when ``APPRENTICE_ZENOH_TLS_CA`` names the CA
-certificate that signed the router's certificate (``tls/`` endpoints).
-
-``python -m protocol.security credentials DIR`` writes a fresh dictionary and one
-password file per identity; ``deploy/make-certs.sh DIR`` makes the TLS files with
-openssl. zenoh-python sessions load the same settings as ``zenohd``, so a router session
-built by :func:`router_settings` enforces exactly what ``deploy/zenohd.json5`` does.
-"""
+"""The router's side of a secured bus: the access-control list, the settings that enforce
+it, and compose's generated router config (``deploy/zenohd*.json5``)."""
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
-import secrets
-import sys
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from protocol import keys
 from protocol.errors import ApprenticeError
+from protocol.security.client import TlsFiles
 
-ENV_USER = "APPRENTICE_ZENOH_USER"
-ENV_PASSWORD = "APPRENTICE_ZENOH_PASSWORD"
-ENV_PASSWORD_FILE = "APPRENTICE_ZENOH_PASSWORD_FILE"
-ENV_TLS_CA = "APPRENTICE_ZENOH_TLS_CA"
-
-#: Every ACL message kind of zenoh 1.10.
 _MESSAGES = (
     "put",
     "delete",
@@ -218,96 +188,6 @@ def _rule(rule_id: str, messages: list[str], flow: str, key_exprs: list[str]) ->
     }
 
 
-@dataclass(frozen=True)
-class TlsFiles:
-    """The TLS files of a bus: the CA, and the router's certificate and key."""
-
-    ca: Path
-    certificate: Path | None = None
-    private_key: Path | None = None
-
-    @classmethod
-    def in_dir(cls, folder: Path) -> TlsFiles:
-        """The files ``deploy/make-certs.sh DIR`` writes; missing ones raise, naming them."""
-        files = cls(folder / "ca.pem", folder / "router.pem", folder / "router-key.pem")
-        missing = [
-            str(p)
-            for p in (files.ca, files.certificate, files.private_key)
-            if p and not p.is_file()
-        ]
-        if missing:
-            raise ApprenticeError(
-                f"TLS files missing: {', '.join(missing)} "
-                f"(make them with: deploy/make-certs.sh {folder})"
-            )
-        return files
-
-
-@dataclass(frozen=True)
-class ClientSecurity:
-    """A client's identity on a secured bus (``repr`` hides the password)."""
-
-    user: str | None = None
-    password: str | None = field(default=None, repr=False)
-    tls_ca: Path | None = None
-
-    def settings(self) -> dict[str, Any]:
-        """Zenoh config entries (path -> value) that present this identity."""
-        out: dict[str, Any] = {}
-        if self.user is not None:
-            out["transport/auth/usrpwd/user"] = self.user
-            out["transport/auth/usrpwd/password"] = self.password or ""
-        if self.tls_ca is not None:
-            out["transport/link/tls/root_ca_certificate"] = str(self.tls_ca)
-        return out
-
-
-def client_from_env(env: Mapping[str, str] | None = None) -> ClientSecurity | None:
-    """The identity the environment gives this process, or None when it gives none."""
-    env = os.environ if env is None else env
-    user = env.get(ENV_USER, "").strip() or None
-    password = env.get(ENV_PASSWORD) or None
-    password_file = env.get(ENV_PASSWORD_FILE, "").strip()
-    tls_ca = env.get(ENV_TLS_CA, "").strip()
-    if password_file:
-        path = Path(password_file)
-        if not path.is_file():
-            raise ApprenticeError(f"{ENV_PASSWORD_FILE}={password_file}: no such file")
-        password = path.read_text().strip()
-    if password is not None and user is None:
-        raise ApprenticeError(f"a bus password is set but no user: set {ENV_USER} too")
-    if user is not None and password is None:
-        raise ApprenticeError(
-            f"{ENV_USER}={user} has no password: set {ENV_PASSWORD_FILE} (a file holding it) "
-            f"or {ENV_PASSWORD}"
-        )
-    if tls_ca and not Path(tls_ca).is_file():
-        raise ApprenticeError(f"{ENV_TLS_CA}={tls_ca}: no such file (the CA certificate, PEM)")
-    if user is None and not tls_ca:
-        return None
-    return ClientSecurity(user=user, password=password, tls_ca=Path(tls_ca) if tls_ca else None)
-
-
-def security_hint(options: Any) -> str:
-    """What to check when connecting failed, for a client with ``options.security`` (or none)."""
-    identity = getattr(options, "security", None)
-    if identity is None or identity.user is None:
-        return (
-            f" (a secured bus refuses clients without credentials: set {ENV_USER} and "
-            f"{ENV_PASSWORD_FILE})"
-        )
-    return (
-        f" (check the password of bus identity {identity.user!r}, and the endpoint's tls/ or tcp/)"
-    )
-
-
-def client_env(user: str, password_file: Path, tls_ca: Path | None = None) -> dict[str, str]:
-    """The environment giving a child process ``user``'s identity (:func:`client_from_env`)."""
-    env = {ENV_USER: user, ENV_PASSWORD_FILE: str(password_file), ENV_PASSWORD: ""}
-    env[ENV_TLS_CA] = str(tls_ca) if tls_ca is not None else ""
-    return env
-
-
 def router_settings(dictionary: Path, tls: TlsFiles | None = None) -> dict[str, Any]:
     """Zenoh config entries (path -> value) of a router that enforces the bus's rules."""
     if not dictionary.is_file():
@@ -333,57 +213,6 @@ def tls_listen_settings(tls: TlsFiles) -> dict[str, Any]:
         "transport/link/tls/listen_private_key": str(tls.private_key),
         "transport/link/tls/root_ca_certificate": str(tls.ca),
     }
-
-
-@dataclass(frozen=True)
-class Credentials:
-    """A credentials folder: ``users.txt`` (the router's dictionary), ``<user>.password``."""
-
-    folder: Path
-
-    @property
-    def dictionary(self) -> Path:
-        """The router's ``user:password`` dictionary file."""
-        return self.folder / "users.txt"
-
-    def password_file(self, user: str) -> Path:
-        """The file holding ``user``'s password."""
-        return self.folder / f"{user}.password"
-
-    def exists(self) -> bool:
-        """Whether the dictionary and every identity's password file are there."""
-        return self.dictionary.is_file() and all(
-            self.password_file(user).is_file() for user in IDENTITIES
-        )
-
-    def create(self, *, overwrite: bool = False) -> None:
-        """Write a fresh random password for every identity (the folder is made private)."""
-        if self.exists() and not overwrite:
-            return
-        self.folder.mkdir(parents=True, exist_ok=True)
-        self.folder.chmod(0o700)  # the files inside are readable by containers' users
-        lines = []
-        for user in IDENTITIES:
-            password = secrets.token_urlsafe(24)
-            _write(self.password_file(user), password + "\n")
-            lines.append(f"{user}:{password}\n")
-        _write(self.dictionary, "".join(lines))
-
-    def client(self, user: str, tls_ca: Path | None = None) -> ClientSecurity:
-        """``user``'s identity read from this folder."""
-        if user not in IDENTITIES:
-            raise ApprenticeError(
-                f"unknown bus identity {user!r}: expected one of {', '.join(IDENTITIES)}"
-            )
-        password = self.password_file(user).read_text().strip()
-        return ClientSecurity(user=user, password=password, tls_ca=tls_ca)
-
-
-def _write(path: Path, text: str) -> None:
-    # 0644 inside a 0700 folder: other users of this machine cannot reach it, and a
-    # container's own (non-root) user can read the one file bind-mounted into it.
-    path.write_text(text)
-    path.chmod(0o644)
 
 
 #: Where compose mounts the router's files (secrets, never part of an image).
@@ -425,37 +254,3 @@ def router_config(*, tls: bool = False) -> str:
         + "\n"
     )
     return header + json.dumps(body, indent=2) + "\n"
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m protocol.security credentials DIR`` (make them) or ``acl`` (print it)."""
-    p = argparse.ArgumentParser(
-        prog="python -m protocol.security",
-        description="Credentials and access control of a secured Apprentice bus.",
-    )
-    sub = p.add_subparsers(dest="command", required=True)
-    cred = sub.add_parser(
-        "credentials",
-        help="write DIR/users.txt (the router's dictionary) and DIR/<user>.password",
-    )
-    cred.add_argument("folder", type=Path, metavar="DIR")
-    cred.add_argument("--force", action="store_true", help="replace existing credentials")
-    sub.add_parser("acl", help="print the router's access_control section (JSON)")
-    rc = sub.add_parser("router-config", help="print compose's router config (deploy/zenohd.json5)")
-    rc.add_argument("--tls", action="store_true", help="the TLS variant (deploy/zenohd-tls.json5)")
-    args = p.parse_args(list(sys.argv[1:] if argv is None else argv))
-    if args.command == "credentials":
-        store = Credentials(args.folder)
-        existed = store.exists()
-        store.create(overwrite=args.force)
-        verb = "kept the existing" if existed and not args.force else "wrote"
-        print(f"{verb} credentials for {', '.join(IDENTITIES)} in {args.folder}")
-    elif args.command == "router-config":
-        sys.stdout.write(router_config(tls=args.tls))
-    else:
-        print(json.dumps(access_control(), indent=2))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -59,7 +59,6 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -67,7 +66,8 @@ import msgspec
 from msgspec import Meta, Struct
 
 from protocol.errors import ApprenticeError
-from services.demo.scenarios import (
+from protocol.messages import WorldLayout
+from services.demo.scenario.model import (
     Done,
     Enters,
     Goto,
@@ -83,9 +83,7 @@ from services.demo.scenarios import (
     Wait,
     Where,
 )
-
-#: The package folder of the shipped scenario files.
-FILES = "scenario_files"
+from services.demo.scenario.shipped import PAPER, builtin_path
 
 Speed = Annotated[float, Meta(gt=0.0, le=1.2)]
 Probability = Annotated[float, Meta(ge=0.0, lt=1.0)]
@@ -178,18 +176,6 @@ class ScenarioError(ApprenticeError):
     """A scenario file that cannot be read or does not fit the schema."""
 
 
-def builtin_path(name: str) -> Path:
-    """The shipped file of the built-in scenario ``name`` (``scenario_files/paper``)."""
-    root = resources.files("services.demo").joinpath(FILES, "paper", f"{name}.toml")
-    return Path(str(root))
-
-
-def suite_paths() -> list[Path]:
-    """Every shipped suite scenario file, sorted by name (``scenario_files/suite``)."""
-    root = Path(str(resources.files("services.demo").joinpath(FILES, "suite")))
-    return sorted(root.glob("*.toml"))
-
-
 def load(path: Path | str) -> Scenario:
     """Read, validate and convert the scenario file ``path``; errors name the field."""
     path = Path(path)
@@ -222,8 +208,6 @@ def _read_merged(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
         raise ScenarioError(
             f"scenario {path.name}: base: expected a built-in name or a file path, got {base!r}"
         )
-    from services.demo.scenarios import PAPER
-
     base_path = builtin_path(base) if base in PAPER else (path.parent / base)
     if base_path.resolve() in seen or base_path.resolve() == path.resolve():
         raise ScenarioError(f"scenario {path.name}: base: {base!r} includes itself")
@@ -263,19 +247,18 @@ def _field_error(text: str) -> str:
 
 
 def _convert(spec: ScenarioSpec, path: Path, where: str) -> Scenario:
-    from sim.errors import SimError
-    from sim.worlds import WORLDS
-    from sim.worlds import load as load_world
+    # Imported here: the robot's door to the worlds loads MuJoCo, needed only to load a file.
+    from services.robot.worlds import layout, world_names
 
-    if spec.world.name not in WORLDS:
+    if spec.world.name not in world_names():
         raise ScenarioError(
             f"{where}: world.name: unknown world {spec.world.name!r}, expected one of "
-            f"{', '.join(WORLDS)}"
+            f"{', '.join(world_names())}"
         )
     params = {k: tuple(v) if isinstance(v, list) else v for k, v in spec.world.params.items()}
     try:
-        world = load_world(spec.world.name, **params)
-    except SimError as exc:
+        world = layout(spec.world.name, params)
+    except ApprenticeError as exc:
         raise ScenarioError(f"{where}: world.params: {exc}") from None
     places = {**{k: (p.x, p.y) for k, p in world.places.items()}, **spec.places}
     _check_features(spec, world, where)
@@ -312,7 +295,7 @@ def _convert(spec: ScenarioSpec, path: Path, where: str) -> Scenario:
     return scenario
 
 
-def _check_features(spec: ScenarioSpec, world: Any, where: str) -> None:
+def _check_features(spec: ScenarioSpec, world: WorldLayout, where: str) -> None:
     from services.features.registry import STATIC_FEATURES, object_feature_name
 
     valid = [f.name for f in STATIC_FEATURES] + [

@@ -1,0 +1,50 @@
+"""What ``apprentice demo`` was asked to do, parsed (the runner and the suite read it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from services.demo.evaluation import evaluate as evaluation
+from services.demo.evaluation.score import DEFAULT_MARGIN
+
+
+@dataclass(frozen=True)
+class DemoConfig:
+    """What ``apprentice demo`` was asked to do."""
+
+    scenarios: tuple[str, ...]
+    out: Path
+    in_process: bool = False
+    realtime: bool = False
+    seed: int = 0
+    margin: float = DEFAULT_MARGIN
+    robot: str = "r1"
+    mirror: bool = True
+    service_log_level: str = "WARNING"
+    command: str = "apprentice demo"
+    #: Segmentation method the live segmenter runs (None: the default method).
+    option: str | None = None
+    #: Scenario files to run instead of built-in names.
+    files: tuple[Path, ...] = ()
+    #: Run the suite (every shipped suite file, each with its seeds).
+    suite: bool = False
+    #: Score this recorded suite folder again instead of simulating.
+    rescore: Path | None = None
+    #: Parallel workers for the suite.
+    jobs: int = 2
+    #: Write path.png and features.png for each run.
+    figures: bool = True
+    #: Methods to compare (None: every method and baseline).
+    methods: tuple[str, ...] | None = None
+    #: With ``suite``: keep runs already recorded in ``out``, record only the missing.
+    resume: bool = False
+    #: Print this built-in scenario's file and exit.
+    print_scenario: str | None = None
+    #: Drive the scenarios in-process and print their ground truth only.
+    dry_run: bool = False
+
+    @property
+    def live_method(self) -> str:
+        """The method the live segmenter runs."""
+        return self.option or evaluation.default_method()
