@@ -16,7 +16,8 @@ import zenoh
 
 from protocol import keys
 from protocol.bus import poll
-from services import health, up
+from services import health
+from services.launch import up
 
 WAIT = 10.0
 
