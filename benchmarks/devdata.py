@@ -8,7 +8,7 @@ Run from the repository root (ClaSS needs the ``bench`` extra)::
 Data: :mod:`services.segmenter.devdata` (pattern changes, small shifts in slow
 signals, one of several features changing; seeded, 10 Hz). Each method runs
 ``Segmenter.run`` with its default parameters; ClaSS and BOCPD are the suite's baselines
-(:mod:`services.demo.baselines`, their stated rules). Scores: F1 with the project's
+(:mod:`services.demo.evaluation.baselines`, their stated rules). Scores: F1 with the project's
 one-to-one matching within ``--margin`` seconds, pooled over the seeds of a generator.
 """
 
@@ -17,8 +17,8 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from services.demo.baselines import BASELINES
-from services.demo.score import match
+from services.demo.evaluation.baselines import BASELINES
+from services.demo.evaluation.score import match
 from services.segmenter.core import Segmenter
 from services.segmenter.devdata import GENERATORS
 from services.segmenter.methods import METHODS

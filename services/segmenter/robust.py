@@ -100,7 +100,7 @@ def jumps_of(values: Array, weights: Array) -> Array:
     rows, features = values.shape
     values = np.ascontiguousarray(values)
     step = values.strides[0]
-    windows = np.ndarray(  # a view: (splits, features, 2w), sample k of split s at s + k
+    windows: Array = np.ndarray(  # a view: (splits, features, 2w), sample k of split s at s + k
         (rows - len(weights) + 1, features, len(weights)),
         dtype=values.dtype,
         buffer=values,
