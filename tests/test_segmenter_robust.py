@@ -375,6 +375,23 @@ def test_one_changed_feature_among_several_must_be_a_new_situation_on_its_own() 
     assert boundary.t == pytest.approx(30.0, abs=PERIOD / 2) and boundary.quorum == 1
 
 
+def test_a_lone_change_is_judged_over_a_tolerance_after_its_own_moment() -> None:
+    """An obstacle passed on one side (single-room-far): feature ``a`` blips into view for
+    0.5 s, is gone 3 s, then reads 0.3 for 2.3 s and is gone again, while ``b`` holds.
+    The blip's cluster reaches the obstacle's first second only; judged from its own
+    moment the obstacle did not last: no boundary. Held for good it is one, at its
+    moment."""
+    rng = np.random.default_rng(0)
+    a: list[float | None] = [None] * 600
+    a[200:205] = list(noisy(0.7, 5, 0.005, rng))
+    a[235:258] = list(noisy(0.3, 23, 0.005, rng))
+    b = noisy(0.4, 600, 0.005, rng)
+    assert run({"a": a, "b": b}).boundaries == []
+    a[258:] = list(noisy(0.3, 342, 0.005, rng))
+    (boundary,) = run({"a": a, "b": b}).boundaries
+    assert boundary.t == pytest.approx(23.5, abs=PERIOD / 2) and boundary.features == ("a",)
+
+
 def test_a_wall_lost_from_close_by_is_a_boundary_on_its_own() -> None:
     """A feature at 0.2 turning invalid (filled 1.0) changed by 0.8: a boundary at the
     disappear although the other feature stays quiet."""

@@ -30,7 +30,11 @@ filled values there (null reads as 1, the far end). The cluster is judged by wha
   where another feature held valid data throughout, it then held steady on a straight
   line: a wall entered or a box closed on, not an obstacle swept past); or it moved at
   least ``alone`` from its level before, kept that distance and held steady from its
-  moment on, ending at least ``alone`` from where the segment began.
+  moment on, ending at least ``alone`` from where the segment began. A lone change is
+  judged only from a cluster its own moment opens (the moment at most a window after
+  ``c0``): it must last a whole tolerance after it, and a cluster an earlier flicker of
+  the feature opened is dropped instead (an obstacle passed on one side for 2.3 s is no
+  lone change however it is preceded).
 
 A boundary's time is the mean of its changed features' moments; its score is
 ``changed / max(n, changed) * (1 - spread / T)`` like the paper's. It takes the changed
@@ -363,9 +367,16 @@ class EvidenceFuser(Levels):
         # whatever the quorum; two or more need the quorum.
         agreed = len(changed) >= quorum and (len(changed) > 1 or self._n_features == 1)
         edges = {c.feature: c for c in cluster if c.kind != "peak"}  # each one's last edge
+        # A lone change is judged from a cluster its own moment opens (within a window:
+        # a jump's side lobes lie up to a window before it), so that the change lasts a
+        # whole tolerance after it; an earlier flicker's cluster is dropped instead.
+        reach = self.lookahead + self.settle
         if not agreed and (
             after is not None
-            or not any(self._alone_ok(f, t0, moment[f].t, edges.get(f)) for f in changed)
+            or not any(
+                moment[f].t - t0 <= reach and self._alone_ok(f, t0, moment[f].t, edges.get(f))
+                for f in changed
+            )
         ):
             return None
         agreeing = sorted(moment.values(), key=lambda c: (c.t, c.feature))
