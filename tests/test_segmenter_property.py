@@ -112,7 +112,8 @@ def test_streaming_is_ordered_bounded_and_equal_to_a_whole_run(
         update = streaming.push(frame)
         candidates += update.candidates
         boundaries += update.boundaries
-        delays += [frame.t - b.t for b in update.boundaries]
+        # A long-scale boundary may be its stated extra later (extra_latency; else 0).
+        delays += [frame.t - b.t - b.extra_latency for b in update.boundaries]
     update = streaming.finish()
     candidates += update.candidates
     boundaries += update.boundaries

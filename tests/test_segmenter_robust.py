@@ -540,10 +540,11 @@ def _pushed_delays(seg: Segmenter, stream: Iterator[FeatureFrame]) -> tuple[list
     last_t = -math.inf
     for frame in stream:
         for b in seg.push(frame).boundaries:
-            delays.append(frame.t - b.t)
+            delays.append(frame.t - b.t - b.extra_latency)  # (long scale: its extra)
         last_t = frame.t
     assert seg.latency_bound is not None
-    late = [b for b in seg.finish().boundaries if b.t + seg.latency_bound < last_t]
+    bound = seg.latency_bound
+    late = [b for b in seg.finish().boundaries if b.t + bound + b.extra_latency < last_t]
     assert late == [], f"boundaries settled only at finish though frames ran past: {late}"
     return delays, len(delays)
 

@@ -206,13 +206,14 @@ class Segmenter:
         horizon = self._fuser.horizon
         # A microsecond of slack: frame times summed in floats drift by far less than a
         # frame, and a cluster should not wait a whole extra frame for that drift.
-        if pending and pending[0].t + horizon <= t + _SLACK:
+        if (pending and pending[0].t + horizon <= t + _SLACK) or self._fuser.due <= t + _SLACK:
             known_until = times[bound if bound > 0 else 0] if bound <= n else _INF
             self._fuser.decide(known_until, t + _SLACK, update.boundaries)
         if self._detector.lazy and n >= 1:
             # The next time anything can be due: the earliest pending cluster's decision,
             # or that of a candidate at the detector's bound (none comes before it).
             due = times[min(bound, n)] + horizon
+            due = min(due, self._fuser.due)
             self._next_due = min(due, pending[0].t + horizon) if pending else due
         return update
 

@@ -54,6 +54,17 @@ tolerance. The first part is then the boundary, with its levels read in the quie
 stretch, and takes only its own candidates; the rest stays pending as a cluster of its
 own. So the shortest segment told apart is two windows, not the tolerance.
 
+**Long scale.** A lasting shift too small for the window's line fits is found by
+:class:`services.segmenter.levels.LongShifts`: means over ``M = 2`` windows on each side
+of a split, significant against the feature's noise. It makes a boundary (quorum 1, at
+the split) where the line fits saw nothing: no candidate of any feature within ``T`` of
+it, judged or pending, and no boundary since ``T`` before; only where no other feature
+could vote (valid before and after); each side level (sd within twice the noise: not a
+ramp or a pattern); and the shift lasting: the level over ``M`` after ``t + T`` moved
+the same way, at least ``min_change`` and half the shift, and away from where the
+segment began. It is decided once frames reach ``t + T + M + L/2``: published at most
+``M`` (``BoundaryPoint.extra_latency``, 2 s at 10 Hz) later than the bound below.
+
 A cluster is decided once frames reach ``c0.t + T + 2 L`` (filled values are final half a
 window back, where a dropout might still be bridged): a boundary is published at most
 ``T`` plus one window after its time.
@@ -72,11 +83,11 @@ from services.segmenter.fusion import (
     make_boundary,
     quorum_for,
 )
-from services.segmenter.levels import Levels
+from services.segmenter.levels import LONG_SIDE, LongLane, LongShifts
 from services.segmenter.robust import longest_dropout_of
 
 
-class EvidenceFuser(Levels):
+class EvidenceFuser(LongLane):
     """Online fusion for the robust method (see the module docstring).
 
     ``filled[f]`` holds feature ``f``'s filled, normalized value of every frame so far,
@@ -91,6 +102,7 @@ class EvidenceFuser(Levels):
         window: int,
         min_change: float,
         alone: float,
+        significance: float,
         times: Sequence[float],
         filled: Sequence[Sequence[float]],
         validity: ValidityIndex,
@@ -100,6 +112,11 @@ class EvidenceFuser(Levels):
         self.lookahead = 0.0
         self._window = window
         self._index = {name: f for f, name in enumerate(names)}
+        self._names_by_index = list(names)
+        self._long = LongShifts(len(names), LONG_SIDE * window, significance, min_change)
+        self._scanned = 0  # frames the long scale has taken
+        self._last_boundary = float("-inf")
+        self._short: deque[float] = deque()  # times of the candidates judged lately
         self._n_features = len(names)
         self._min_agree = min_agree
         self._tolerance = tolerance
@@ -123,6 +140,7 @@ class EvidenceFuser(Levels):
         settle = longest_dropout_of(self._window)
         self.settle = settle * period
         self.lookahead = (self._window - settle) * period
+        self.long_span = LONG_SIDE * self._window * period
 
     @property
     def horizon(self) -> float:
@@ -178,7 +196,20 @@ class EvidenceFuser(Levels):
         return reference is None or abs(after - reference) >= self._alone
 
     def decide(self, known_until: float, valid_until: float, out: list[BoundaryPoint]) -> None:
-        """Decide every cluster that is certain (the contract of ``fusion.Fuser.decide``)."""
+        """Decide every cluster that is certain (the contract of ``fusion.Fuser.decide``),
+        then every long-scale shift."""
+        self._decide_clusters(known_until, valid_until, out)
+        if self._filled:
+            final = len(self._filled[0])
+            if valid_until != float("inf"):
+                final -= longest_dropout_of(self._window)
+            self._long.scan(self._filled, final)
+            self._scanned = final
+        self._decide_long(valid_until, out)
+
+    def _decide_clusters(
+        self, known_until: float, valid_until: float, out: list[BoundaryPoint]
+    ) -> None:
         pending = self.pending
         tolerance = self._tolerance
         while pending:
@@ -193,12 +224,12 @@ class EvidenceFuser(Levels):
                 cluster.append(cand)
             stretches = self._quiet_stretches(cluster)
             if self._undone(c0, stretches):
-                pending.popleft()
+                self._judged_at(pending.popleft().t)
                 continue
             first = self._first_of_two(c0.t, cluster, stretches)
             boundary = first[0] if first is not None else self._judge(c0.t, cluster)
             if boundary is None:
-                pending.popleft()
+                self._judged_at(pending.popleft().t)
                 continue
             if first is not None:
                 # Two events inside one tolerance: the first takes its own candidates only.
@@ -213,8 +244,11 @@ class EvidenceFuser(Levels):
                 reach = last + self.lookahead + self.settle
                 taken = {id(c) for c in cluster if c.feature in boundary.features or c.t <= reach}
             self._count += 1
+            self._last_boundary = boundary.t
             out.append(boundary)
             consumed = tuple(c for c in cluster if id(c) in taken)
+            for c in consumed:
+                self._judged_at(c.t)
             out[-1] = BoundaryPoint(
                 index=boundary.index,
                 t=boundary.t,
@@ -267,19 +301,6 @@ class EvidenceFuser(Levels):
             if b - a >= 2.0 * window
         ]
 
-    def _undone(self, c0: CandidatePoint, stretches: Sequence[tuple[float, float]]) -> bool:
-        """Whether ``c0``'s feature was back at its level before ``c0`` over one of its
-        cluster's quiet ``stretches``: its change did not last (an excursion, however the
-        levels after the tolerance read)."""
-        before = self._before(c0.feature, c0.t)
-        if before is None:
-            return False
-        for quiet in stretches:
-            level = self.level(c0.feature, *quiet)
-            if level is not None and abs(level - before) < self._min_change:
-                return True
-        return False
-
     def _first_of_two(
         self, t0: float, cluster: list[CandidatePoint], stretches: Sequence[tuple[float, float]]
     ) -> tuple[BoundaryPoint, list[CandidatePoint]] | None:
@@ -315,25 +336,6 @@ class EvidenceFuser(Levels):
             return False
         valid = sum(1 for k in self._index.values() if self._validity.valid_throughout(k, *quiet))
         return valid >= quorum_for(self._n_features, self._n_features, self._min_agree)
-
-    def _changed_since(
-        self,
-        cluster: Sequence[CandidatePoint],
-        before: tuple[float, float],
-        after: tuple[float, float],
-    ) -> set[str]:
-        """The cluster's features whose level over ``after`` differs by at least
-        ``min_change`` from their level over ``before``."""
-        changed: set[str] = set()
-        for cand in cluster:
-            f = cand.feature
-            if f in changed:
-                continue
-            a = self.level(f, *before)
-            b = self.level(f, *after)
-            if a is not None and b is not None and abs(b - a) >= self._min_change:
-                changed.add(f)
-        return changed
 
     def _judge(
         self,

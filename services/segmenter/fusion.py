@@ -57,6 +57,9 @@ class BoundaryPoint:
     candidates: tuple[CandidatePoint, ...]
     score: float
     quorum: int
+    #: Seconds this boundary may be published later than the method's latency bound
+    #: (a long-scale boundary: :mod:`services.segmenter.levels`); 0 for the others.
+    extra_latency: float = 0.0
 
 
 def quorum_for(n_valid: int, n_features: int, min_agree: int) -> int:
@@ -150,6 +153,9 @@ class Fuser:
         #: Candidates not yet consumed or dropped, in order (read-only for callers).
         self.pending: deque[CandidatePoint] = deque()
         self._count = 0
+
+    #: The paper's fusion decides only from its pending candidates.
+    due = float("inf")
 
     @property
     def horizon(self) -> float:

@@ -43,6 +43,7 @@ def build_robust(context: Context) -> Parts:
         p.window,
         p.min_change,
         p.alone,
+        p.significance,
         context.times,
         filled,
         context.validity,

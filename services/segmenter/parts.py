@@ -50,6 +50,11 @@ class Fusion(Protocol):
     pending: deque[CandidatePoint]
 
     @property
+    def due(self) -> float:
+        """Frame time by which :meth:`decide` must be called even if no pending cluster
+        is due (the robust fusion's long scale); infinite when nothing else waits."""
+
+    @property
     def horizon(self) -> float:
         """How long after ``c0.t`` frames must reach before its cluster is decided."""
 
