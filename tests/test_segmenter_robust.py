@@ -350,16 +350,21 @@ def test_one_feature_moving_by_more_than_alone_is_a_boundary_while_another_is_qu
         assert boundary.features == ("a",)
 
 
-def test_one_feature_moving_by_less_than_alone_is_no_boundary_while_another_is_quiet() -> None:
+def test_one_feature_moving_by_less_than_alone_is_a_boundary_only_while_the_others_hold() -> None:
     """0.15 is a candidate and a lasting change (above min-change) but one feature of the
-    two valid ones: short of the quorum of 2 and of alone (0.25)."""
+    two valid ones, short of the quorum of 2 and of alone (0.25): it counts as the only
+    mover while ``b`` holds a level within its noise, not while ``b`` moves too (a ramp
+    of 0.05 over the cluster: the robot driving)."""
     for seed in range(3):
         rng = np.random.default_rng(seed)
         a, b = noisy(0.2, 600, 0.005, rng), noisy(0.6, 600, 0.005, rng)
         a[300:] += 0.15
         result = run({"a": a, "b": b})
         assert near(peaks(result, "a"), 30.0, within=0.15), seed
-        assert result.boundaries == [], seed
+        (boundary,) = result.boundaries
+        assert boundary.features == ("a",) and boundary.t == pytest.approx(30.0, abs=0.75)
+        ramp = b + np.linspace(0.0, 0.6, 600) - 0.3
+        assert run({"a": a, "b": ramp}).boundaries == [], seed
 
 
 def test_one_changed_feature_among_several_must_be_a_new_situation_on_its_own() -> None:

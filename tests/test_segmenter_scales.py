@@ -1,6 +1,6 @@
 """The robust fusion's long scale: a small lasting level shift the line fits miss is
 found, published at most its stated extra latency late; ramps, patterns, noise and
-shifts the short scale already judged give nothing (services/segmenter/levels.py)."""
+shifts the short scale already judged give nothing (services/segmenter/longscale.py)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import pytest
 
 from protocol.messages import SegmenterParams
 from services.segmenter.core import Segmenter
-from services.segmenter.levels import LONG_SIDE
+from services.segmenter.longscale import LONG_SIDE
 from tests.test_segmenter_robust import PERIOD, frames, noisy, run, specs
 
 DEFAULT = SegmenterParams()

@@ -30,11 +30,12 @@ filled values there (null reads as 1, the far end). The cluster is judged by wha
   where another feature held valid data throughout, it then held steady on a straight
   line: a wall entered or a box closed on, not an obstacle swept past); or it moved at
   least ``alone`` from its level before, kept that distance and held steady from its
-  moment on, ending at least ``alone`` from where the segment began. A lone change is
-  judged only from a cluster its own moment opens (the moment at most a window after
-  ``c0``): it must last a whole tolerance after it, and a cluster an earlier flicker of
-  the feature opened is dropped instead (an obstacle passed on one side for 2.3 s is no
-  lone change however it is preceded).
+  moment on, ending at least ``alone`` from where the segment began; or it was the
+  only mover (``LongLane._only_mover``): it stepped from a level to a level, each within
+  twice its noise, and kept ``min_change``, while every other feature valid throughout
+  held a level within twice its noise over the whole cluster. A lone change is judged
+  only from a cluster its own moment opens (at most a window after ``c0``) and must last
+  a tolerance after it (an obstacle passed on one side for 2.3 s is no lone change).
 
 A boundary's time is the mean of its changed features' moments; its score is
 ``changed / max(n, changed) * (1 - spread / T)`` like the paper's. It takes the changed
@@ -55,7 +56,7 @@ stretch, and takes only its own candidates; the rest stays pending as a cluster 
 own. So the shortest segment told apart is two windows, not the tolerance.
 
 **Long scale.** A lasting shift too small for the window's line fits is found by
-:class:`services.segmenter.levels.LongShifts`: means over ``M = 2`` windows on each side
+:class:`services.segmenter.longscale.LongShifts`: means over ``M = 2`` windows on each side
 of a split, significant against the feature's noise. It makes a boundary (quorum 1, at
 the split) where the line fits saw nothing: no candidate of any feature within ``T`` of
 it, judged or pending, and no boundary since ``T`` before; only where no other feature
@@ -83,7 +84,7 @@ from services.segmenter.fusion import (
     make_boundary,
     quorum_for,
 )
-from services.segmenter.levels import LONG_SIDE, LongLane, LongShifts
+from services.segmenter.longscale import LONG_SIDE, LongLane, LongShifts
 from services.segmenter.robust import longest_dropout_of
 
 
@@ -114,7 +115,6 @@ class EvidenceFuser(LongLane):
         self._index = {name: f for f, name in enumerate(names)}
         self._names_by_index = list(names)
         self._long = LongShifts(len(names), LONG_SIDE * window, significance, min_change)
-        self._scanned = 0  # frames the long scale has taken
         self._last_boundary = float("-inf")
         self._short: deque[float] = deque()  # times of the candidates judged lately
         self._n_features = len(names)
@@ -131,9 +131,6 @@ class EvidenceFuser(LongLane):
         #: Each feature's level when the current segment began (see :meth:`_remember`).
         self._reference: dict[str, float] = {}
         self._began_valid: dict[str, bool] = {}
-
-    #: Seconds by which filled values lag the newest frame (a dropout may still be bridged).
-    settle = 0.0
 
     def set_period(self, period: float) -> None:
         """Split the detector's window of latency between look-ahead and settling."""
@@ -199,12 +196,11 @@ class EvidenceFuser(LongLane):
         """Decide every cluster that is certain (the contract of ``fusion.Fuser.decide``),
         then every long-scale shift."""
         self._decide_clusters(known_until, valid_until, out)
-        if self._filled:
+        if self._filled and (valid_until == float("inf") or self.due <= valid_until):
             final = len(self._filled[0])
             if valid_until != float("inf"):
                 final -= longest_dropout_of(self._window)
             self._long.scan(self._filled, final)
-            self._scanned = final
         self._decide_long(valid_until, out)
 
     def _decide_clusters(
@@ -376,7 +372,11 @@ class EvidenceFuser(LongLane):
         if not agreed and (
             after is not None
             or not any(
-                moment[f].t - t0 <= reach and self._alone_ok(f, t0, moment[f].t, edges.get(f))
+                moment[f].t - t0 <= reach
+                and (
+                    self._alone_ok(f, t0, moment[f].t, edges.get(f))
+                    or self._only_mover(f, t0, moment[f].t)
+                )
                 for f in changed
             )
         ):
