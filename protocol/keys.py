@@ -247,7 +247,7 @@ def robot_of(key: str) -> str:
 # ("skills" is in :data:`SERVICES` above).
 
 #: Commands the skills service serves, each a queryable under ``<robot>/skills/cmd/<name>``.
-SKILLS_COMMANDS = ("rename",)
+SKILLS_COMMANDS = ("rename", "perform")
 
 
 def labels_key(robot: str) -> str:
@@ -298,3 +298,13 @@ def velocity_cmd_key(robot: str) -> str:
 def parse_velocity_cmd_key(key: str) -> str:
     """Robot id of a :func:`velocity_cmd_key`."""
     return _parse(key, "cmd", "velocity")
+
+
+def performance_key(robot: str) -> str:
+    """Progress of a performance the skills service runs (:class:`PerformanceStatus`)."""
+    return _build(robot, "performance")
+
+
+def parse_performance_key(key: str) -> str:
+    """Robot id of a :func:`performance_key`."""
+    return _parse(key, "performance")

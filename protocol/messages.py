@@ -688,13 +688,24 @@ class BehaviorInfo(Struct, frozen=True):
     centre: Signature = {}
 
 
+class TaskInfo(Struct, frozen=True):
+    """A saved task model the skills service can perform: its name, world and steps."""
+
+    name: Name
+    world: Name
+    steps: Count
+    behaviors: Annotated[list[Name], Meta(max_length=MAX_LIST)] = []
+
+
 class RepertoireView(Message, tag="repertoire"):
-    """The skills service's repertoire, as the ``repertoire_key`` queryable answers it."""
+    """The skills service's repertoire, as the ``repertoire_key`` queryable answers it
+    (``tasks``: the saved task models it can perform, issue 19)."""
 
     robot: Name
     demos: Count
     behaviors: Annotated[list[BehaviorInfo], Meta(max_length=MAX_LIST)] = []
     path: Text = ""
+    tasks: Annotated[list[TaskInfo], Meta(max_length=MAX_LIST)] = []
 
 
 class VelocityCommand(Message, tag="velocity"):
@@ -710,3 +721,56 @@ class VelocityCommand(Message, tag="velocity"):
     v: Annotated[float, Meta(ge=-1.2, le=1.2)]
     omega: Annotated[float, Meta(ge=-3.0, le=3.0)]
     duration: Annotated[float, Meta(gt=0.0, le=2.0)] = 0.25
+
+
+# === views (issue 19): renames in band, performances started from the console ===============
+
+
+class BehaviorRenamed(Message, tag="behavior-renamed"):
+    """The teacher renamed behavior ``behavior`` (was ``old``) to ``name``.
+
+    Published on ``labels_key`` after the rename, in band with the labels, so a view
+    that replays the key's history ends with every behavior's current name.
+    """
+
+    robot: Name
+    behavior: Name
+    name: Name
+    old: Annotated[str, Meta(max_length=64)] = ""
+
+
+#: What the labels key carries: each segment's label, and renames, in order.
+LabelStream = SegmentLabel | BehaviorRenamed
+
+PerformAction = Literal["start", "stop"]
+
+
+class PerformCommand(Message, tag="perform"):
+    """Start performing the saved task ``task`` on the live robot, or stop the one running
+    (served on ``skills_cmd_key(robot, "perform")``, answered with a CommandReply)."""
+
+    action: PerformAction
+    task: Annotated[str, Meta(max_length=64)] = ""
+
+
+PerformPhase = Literal["started", "step", "done", "failed", "stopped"]
+
+
+class PerformanceStatus(Message, tag="performance"):
+    """How a performance goes: started, each step as it begins, then done, failed or stopped.
+
+    ``run`` numbers the performances of one service, so a view tells one from the next;
+    ``step`` (1-based) of ``steps`` is the step under way (or the last done), ``behavior``
+    its behavior's name, ``text`` what it does; ``demo`` the demonstration that records it.
+    """
+
+    robot: Name
+    run: Annotated[int, Meta(ge=1)]
+    task: Name
+    phase: PerformPhase
+    steps: Count = 0
+    step: Count = 0
+    behavior: Annotated[str, Meta(max_length=64)] = ""
+    text: Text = ""
+    demo: Annotated[str, Meta(max_length=64)] = ""
+    reason: Text = ""

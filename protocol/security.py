@@ -111,9 +111,10 @@ IDENTITIES: dict[str, Identity] = {
     ),
     "mirror": Identity(tokens=("mirror",)),
     "skills": Identity(
-        advanced=(_key("labels"),),
+        advanced=(_key("labels"), _key("performance")),
         serves=(_key("skills/cmd/*"), _key("repertoire")),
         tokens=("skills",),
+        teaches=True,  # it drives the robot when the teacher has it perform a task
     ),
     "console": Identity(tokens=("console",), teaches=True),
     "teacher": Identity(teaches=True),
@@ -121,7 +122,7 @@ IDENTITIES: dict[str, Identity] = {
 }
 
 #: Identities that run a service of ``apprentice up`` / compose (the others are clients).
-SERVICE_IDENTITIES = ("robot", "features", "segmenter", "mirror")
+SERVICE_IDENTITIES = ("robot", "features", "segmenter", "mirror", "skills")
 
 _EVERYTHING = [f"{keys.PREFIX}/**", f"{keys.PREFIX}/**/@adv/**"]
 

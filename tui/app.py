@@ -2,74 +2,45 @@
 
 Built by :func:`create_app` from a :class:`ConsoleConfig` and an open Zenoh session;
 the CLI and the tests build it the same way. What each teacher action sends is decided
-in :mod:`tui.teaching`; this module wires the screen to the bus.
+in :mod:`tui.teaching` and done in :mod:`tui.actions`; labels, renames and performances
+are :mod:`tui.skills_view`'s; this module wires the screen to the bus.
 """
 
 from __future__ import annotations
 
-import threading
-from typing import ClassVar, TypeVar
+from typing import ClassVar
 
 import zenoh
 from textual import events, work
-from textual.app import App, ComposeResult
+from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
-from textual.widget import Widget
 from textual.widgets import Footer
 from textual.worker import get_current_worker
 
-from protocol.boxes import box_name
-from protocol.events import Event, conflict_text, event_id
-from protocol.messages import (
-    DemoCommand,
-    DemoEnded,
-    DemoStarted,
-    DemoSummary,
-    GripperAction,
-    GripperCommand,
-    Point,
-    RobotState,
-    TaskStatus,
-    WorldMap,
-)
-from tui.bus import ConsoleBus
+from protocol.messages import DemoEnded, DemoStarted, DemoSummary
+from tui.actions import TeacherActions
+from tui.base import TASK_PHASES, ConsoleBase
 from tui.config import ConsoleConfig
 from tui.hints import start_hint
 from tui.messages import (
     BoundaryReceived,
-    BoxPicked,
     BusProblem,
-    CommandAnswered,
     DemoEventReceived,
     MapReceived,
-    PickRefused,
     ServiceChanged,
     SpecsReceived,
-    WaypointPicked,
     WritersChanged,
 )
-from tui.teaching import Outcome, Refuse, Teaching
+from tui.skills_view import SkillsView
 from tui.widgets.boundaries import BoundaryLog, method_text
-from tui.widgets.boxes import BoxScreen, Choice, Mode
 from tui.widgets.demo import DemoPanel
-from tui.widgets.goto import GotoScreen
 from tui.widgets.gripper import GripperPanel
-from tui.widgets.help import HelpScreen
 from tui.widgets.map import MapView
 from tui.widgets.meters import FeatureMeters
 from tui.widgets.status import MessageLine, StatusBar
 
-W = TypeVar("W", bound=Widget)
-
-#: A take's or put's phases in the teacher's words.
-TASK_PHASES = {
-    "driving": "driving to the pre-grasp pose",
-    "turning": "turning to face it",
-    "approaching": "driving straight in",
-    "gripping": "working the gripper",
-    "backing-off": "backing out",
-}
+__all__ = ["TASK_PHASES", "ApprenticeConsole", "ConsoleBase", "create_app"]
 
 #: Width of the right column (gripper, features, log) at 80 columns; wider terminals get 40 %.
 RIGHT_MIN = 34
@@ -79,6 +50,9 @@ ROBOT_GRACE = 1.5
 
 #: Unanswered map requests between two notices that the console is still asking.
 MAP_PATIENCE = 5
+
+#: Services whose going away the teacher is told about (the robot has its own notices).
+WATCHED = {"features", "segmenter", "skills"}
 
 CSS = """
 #body { height: 1fr; }
@@ -92,7 +66,7 @@ MapView:focus { border: round $accent; }
 """
 
 
-class ApprenticeConsole(App[None]):
+class ApprenticeConsole(TeacherActions, SkillsView):
     """The console for one robot: map, gripper, features, meters, boundaries, status."""
 
     TITLE = "Apprentice console"
@@ -106,6 +80,8 @@ class ApprenticeConsole(App[None]):
         Binding("r", "replace", "Replace"),
         Binding("t", "demo", "Teach"),
         Binding("p", "take_put", "Take/put"),
+        Binding("b", "repertoire", "Behaviors"),
+        Binding("l", "labels", "Labels", show=False),
         Binding("o", "gripper('open')", "Open", show=False),
         Binding("k", "gripper('close')", "Close", show=False),
         Binding("u", "gripper('lift')", "Lift", show=False),
@@ -115,28 +91,6 @@ class ApprenticeConsole(App[None]):
         Binding("question_mark", "help", "Help"),
         Binding("q", "quit", "Quit"),
     ]
-
-    def __init__(self, config: ConsoleConfig, session: zenoh.Session) -> None:
-        super().__init__()
-        self.config = config
-        self.bus = ConsoleBus(
-            session, config.robot, self.post_message, command_timeout=config.command_timeout
-        )
-        self.services: set[str] = set()
-        self.world: WorldMap | None = None
-        self.recording: str | None = None
-        self.replace_mode = False
-        self.teaching = Teaching(
-            config.robot,
-            lambda: self.services,
-            lambda service: start_hint(config.robot, config.zenoh, service),
-        )
-        self._gone: set[str] = set()  # services that went away and have not come back
-        self._writers: dict[str, frozenset[str]] = {}  # who writes the robot's keys
-        self._robot_alive = threading.Event()
-        self._leaving = threading.Event()
-        self._last_state: RobotState | None = None
-        self._parts: dict[type[Widget], Widget] = {}
 
     def compose(self) -> ComposeResult:
         yield StatusBar(id="status")
@@ -236,14 +190,15 @@ class ApprenticeConsole(App[None]):
             self.services.add(event.service)
         else:
             self.services.discard(event.service)
-        self.part(StatusBar).services = frozenset(self.services)
         came_back = event.alive and not was and event.service in self._gone
         if event.alive:
             self._gone.discard(event.service)
         elif was:
             self._gone.add(event.service)
+        bar = self.part(StatusBar)
+        bar.services, bar.gone = frozenset(self.services), frozenset(self._gone)
         if event.service != "robot":
-            if was and not event.alive and event.service in {"features", "segmenter"}:
+            if was and not event.alive and event.service in WATCHED:
                 self.presence(f"the {event.service} service went away: waiting for it", "warning")
             elif came_back:
                 self.presence(f"the {event.service} service is back")
@@ -322,6 +277,7 @@ class ApprenticeConsole(App[None]):
         if not self.logged(demo):
             return
         if isinstance(demo, DemoStarted):
+            self.map_demo = demo.demo
             self.set_recording(demo.demo)
             self.part(MapView).restart_path(demo.t)
             self.part(FeatureMeters).specs = tuple(demo.features)
@@ -343,198 +299,21 @@ class ApprenticeConsole(App[None]):
         boundary = event.boundary
         if not self.logged(boundary):
             return
-        self.part(MapView).mark_boundary(boundary.index, boundary.t)
+        map_view = self.part(MapView)
+        map_view.mark_boundary(boundary.index, boundary.t)
+        if boundary.demo == self.map_demo:
+            name = self.labels.name(boundary.robot, boundary.demo, boundary.index)
+            if name is not None:
+                map_view.set_label(boundary.index, name)
+        under_way = self.segment_under_way.get(boundary.demo, 1)
+        self.segment_under_way[boundary.demo] = max(under_way, boundary.index + 1)
+        self.show_behavior()
         features = ", ".join(boundary.features)
         self.say(f"boundary #{boundary.index} at {boundary.t:.1f} s ({features})")
-
-    def logged(self, event: Event) -> bool:
-        """Log ``event`` once; True when it is new. One that contradicts an event logged
-        before (two segmenters for this robot) is reported loudly, not merged."""
-        verdict = self.part(BoundaryLog).add(event)
-        if verdict == "conflict":
-            self.refused(f"CONFLICT: {conflict_text(event_id(event))}", title="Conflict")
-        return verdict == "new"
-
-    def report_task(self, task: TaskStatus) -> None:
-        """Say how a take or put goes; a failed one loudly, with why."""
-        what = f"{task.kind} {box_name(task.box)}"
-        if task.kind == "put":
-            what += f" beside {box_name(task.target)}" if task.target else ""
-        if task.phase == "failed":
-            self.refused(f"{what} failed: {task.reason}", title="Failed")
-        elif task.phase == "cancelled":
-            self.say(f"{what} cancelled: {task.reason}", "warning")
-        elif task.phase == "done":
-            done = "holding it" if task.kind == "take" else "put down"
-            self.say(f"{what}: done, {done}", mine=True)
-        else:
-            self.say(f"{what}: {TASK_PHASES.get(task.phase, task.phase)}", mine=True)
 
     def on_bus_problem(self, event: BusProblem) -> None:
         """Something on the bus went wrong; the console keeps working."""
         self.say(event.text, "warning")
-
-    def set_recording(self, demo: str | None) -> None:
-        """Show whether a demonstration is being recorded (and which)."""
-        self.recording = demo
-        self.part(DemoPanel).recording = demo
-        self.part(StatusBar).recording = demo
-
-    def say(
-        self,
-        text: str,
-        severity: str = "information",
-        *,
-        mine: bool = False,
-        important: bool = False,
-    ) -> None:
-        """Put ``text`` on the message line. Background news does not hide a fresh
-        refusal or ``important`` news (a presence change); answers to the teacher's own
-        action (``mine``) and newer important news always show."""
-        self.part(MessageLine).show(text, severity, force=mine, important=important)
-
-    def presence(self, text: str, severity: str = "information") -> None:
-        """A service went away or came back: on the message line, where neither an older
-        refusal nor newer news hides it while it is fresh (see :class:`MessageLine`)."""
-        self.say(text, severity, important=True)
-
-    def part(self, kind: type[W]) -> W:
-        """The console's widget of type ``kind``, even while a dialog is on top or the
-        screen is being torn down (a bus message may still arrive then)."""
-        found = self._parts.get(kind)
-        if found is None:
-            found = self._parts[kind] = self.screen_stack[0].query_one(kind)
-        return found  # type: ignore[return-value]
-
-    # --- teacher actions ---------------------------------------------------------------
-
-    def perform(self, outcome: Outcome) -> None:
-        """Send a command through the bus's FIFO thread, or show why it was refused."""
-        if isinstance(outcome, Refuse):
-            self.refused(outcome.reason)
-            return
-        self.bus.send(outcome.name, outcome.command, outcome.label)
-        self.say(f"{outcome.label}: sent...", mine=True)
-
-    def refused(self, reason: str, title: str = "Not sent") -> None:
-        """Show a refusal (or a failure, a conflict) where the teacher is looking: red on
-        the message line, and a notification."""
-        self.say(reason, "error")
-        self.notify(reason, title=title, severity="error", timeout=6)
-
-    def on_waypoint_picked(self, event: WaypointPicked) -> None:
-        """A click or Enter on the map: send the robot there."""
-        self.perform(
-            self.teaching.waypoint(event.point, replace=self.replace_mode, heading=event.heading)
-        )
-
-    def on_box_picked(self, event: BoxPicked) -> None:
-        """A click on a box: take it, or put the held box down beside it."""
-        self.take_or_put(event.object_id)
-
-    def take_or_put(self, choice: Choice) -> None:
-        """Take box ``choice`` when the gripper is empty, else put the held box there."""
-        state = self._last_state
-        held = state.gripper.holding if state is not None else None
-        if held is None:
-            if isinstance(choice, Point):
-                self.refused("nothing held to put down: name a box to take")
-            else:
-                self.perform(self.teaching.take(choice))
-        elif isinstance(choice, Point):
-            self.perform(self.teaching.put(at=choice))
-        elif choice == held:
-            self.refused(f"{box_name(held)} is the box being carried: pick another to put it by")
-        else:
-            self.perform(self.teaching.put(beside=choice))
-
-    def action_take_put(self) -> None:
-        """Name a box to take (gripper empty) or to put the held box beside."""
-        if self.world is None:
-            self.refused("the map is not loaded yet: waiting for the robot")
-            return
-        state = self._last_state
-        held = state.gripper.holding if state is not None else None
-
-        def chosen(choice: Choice | None) -> None:
-            if choice is not None:
-                self.take_or_put(choice)
-
-        mode: Mode = "put" if held else "take"
-        self.push_screen(BoxScreen(mode, self.world.objects, held, self.world.bounds), chosen)
-
-    def on_pick_refused(self, event: PickRefused) -> None:
-        """A click where no waypoint can go."""
-        self.refused(event.reason, title="No waypoint")
-
-    def on_gripper_panel_pressed(self, event: GripperPanel.Pressed) -> None:
-        """A gripper button."""
-        self.perform(self.teaching.gripper(event.action))
-
-    def on_demo_panel_toggle_demo(self, event: DemoPanel.ToggleDemo) -> None:
-        """The Start/Stop button."""
-        self.action_demo()
-
-    def on_demo_panel_features_chosen(self, event: DemoPanel.FeaturesChosen) -> None:
-        """The teacher ticked features: have the service compute them, for the meters."""
-        self.perform(self.teaching.features(event.names))
-
-    def on_command_answered(self, event: CommandAnswered) -> None:
-        """A reply came back: say so, and loudly when the command was refused."""
-        reply = event.reply
-        if not reply.accepted and isinstance(event.command, GripperCommand):
-            self.refused(f"{event.label} failed: {reply.reason}", title="Gripper")
-            return
-        if not reply.accepted:
-            self.refused(f"{event.label} refused: {reply.reason}", title="Refused")
-            if isinstance(event.command, DemoCommand):
-                self.part(BoundaryLog).add_note(f"{event.label} refused: {reply.reason}")
-            return
-        detail = reply.reason if isinstance(event.command, GripperCommand) else ""
-        self.say(f"{event.label}: {detail or 'accepted'}", mine=True)
-        if isinstance(event.command, DemoCommand):
-            if event.command.action == "start" and reply.demo:
-                self.set_recording(reply.demo)
-            elif event.command.action == "stop":
-                self.set_recording(None)
-
-    def action_goto(self) -> None:
-        """Type a waypoint's coordinates."""
-
-        def chosen(picked: tuple[Point, float | None] | None) -> None:
-            if picked is not None:
-                self.post_message(WaypointPicked(*picked))
-
-        bounds = self.world.bounds if self.world is not None else None
-        self.push_screen(GotoScreen(bounds), chosen)
-
-    def action_clear(self) -> None:
-        """Drop the pending waypoints."""
-        self.perform(self.teaching.clear())
-
-    def action_stop(self) -> None:
-        """Stop the robot now."""
-        self.perform(self.teaching.stop())
-
-    def action_replace(self) -> None:
-        """Toggle whether a new waypoint replaces the queue instead of joining it."""
-        self.replace_mode = not self.replace_mode
-        self.part(StatusBar).replace_mode = self.replace_mode
-        mode = "replace the queue" if self.replace_mode else "join the queue"
-        self.say(f"new waypoints now {mode} (r toggles)", mine=True)
-
-    def action_gripper(self, action: GripperAction) -> None:
-        """Open, close, lift or lower."""
-        self.perform(self.teaching.gripper(action))
-
-    def action_demo(self) -> None:
-        """Start a demonstration with the ticked features, or stop the one running."""
-        chosen = self.part(DemoPanel).chosen
-        self.perform(self.teaching.demo(self.recording, chosen))
-
-    def action_help(self) -> None:
-        """Show every key and the map's legend."""
-        self.push_screen(HelpScreen())
 
 
 def create_app(config: ConsoleConfig, session: zenoh.Session) -> ApprenticeConsole:

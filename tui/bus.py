@@ -34,6 +34,9 @@ from protocol.messages import (
     FeatureFrame,
     FeatureSpecs,
     FeatureStream,
+    LabelStream,
+    PerformanceStatus,
+    RepertoireView,
     RobotState,
     SegmentStream,
     WorldMap,
@@ -46,6 +49,8 @@ from tui.messages import (
     BusProblem,
     CommandAnswered,
     DemoEventReceived,
+    LabelReceived,
+    PerformanceReceived,
     ServiceChanged,
     SpecsReceived,
     WritersChanged,
@@ -119,6 +124,8 @@ class ConsoleBus:
             (keys.feature_specs_key(robot), self._on_specs),
             (keys.boundaries_key(robot), self._on_boundary),
             (keys.demo_key(robot), self._on_demo),
+            (keys.labels_key(robot), self._on_label),
+            (keys.performance_key(robot), self._on_performance),
         ):
             sub = zenoh.ext.declare_advanced_subscriber(
                 s,
@@ -185,6 +192,23 @@ class ConsoleBus:
         """Queue ``command`` for ``cmd/<command_name>``; its reply is posted as
         :class:`CommandAnswered` with ``label`` (how the teacher would name it)."""
         self._commands.put((keys.cmd_key(self.robot, command_name), command, label))
+
+    def send_skills(self, command_name: str, command: Any, label: str) -> None:
+        """Like :meth:`send`, for the skills service's ``skills/cmd/<command_name>``."""
+        self._commands.put((keys.skills_cmd_key(self.robot, command_name), command, label))
+
+    def repertoire(self) -> RepertoireView | None:
+        """Ask the skills service for its repertoire (blocking: call from a worker
+        thread); ``None`` when no answer decodes within the command timeout."""
+        view: RepertoireView | None = kit.get_one(
+            self.session,
+            keys.repertoire_key(self.robot),
+            RepertoireView,
+            timeout=min(self.command_timeout, 3.0),
+            accept=lambda v: None if v.robot == self.robot else f"robot {v.robot!r} answered",
+            throttle=self._throttle,
+        )
+        return view
 
     def wait_for_map(
         self,
@@ -284,6 +308,16 @@ class ConsoleBus:
         event = self._decode(sample, DemoEvent)
         if event is not None:
             self.post(DemoEventReceived(event))
+
+    def _on_label(self, sample: zenoh.Sample) -> None:
+        message = self._decode(sample, LabelStream)
+        if message is not None:
+            self.post(LabelReceived(message))
+
+    def _on_performance(self, sample: zenoh.Sample) -> None:
+        status = self._decode(sample, PerformanceStatus)
+        if status is not None:
+            self.post(PerformanceReceived(status))
 
     def _miss_reporter(self, key: str) -> Callable[[Any], None]:
         def report(miss: Any) -> None:

@@ -13,6 +13,9 @@ from protocol.session import ZenohOptions
 #: Where ``apprentice up`` listens unless told otherwise.
 UP_DEFAULT = "tcp/127.0.0.1:7447"
 
+#: Services whose command is not their name.
+COMMANDS = {"skills": "skills serve"}
+
 
 def bus_flags(options: ZenohOptions, *, connect_to: str | None = None) -> str:
     """The Zenoh flags another process needs to join the bus this console is on."""
@@ -29,7 +32,8 @@ def start_hint(robot: str, options: ZenohOptions, service: str | None = None) ->
     """How to start everything (``service=None``) or one ``service`` for ``robot``."""
     robot_flag = "" if robot == "r1" else f" --robot {robot}"
     if service is not None and (options.connect or options.listen):
-        return f"apprentice {service} --robot {robot} {bus_flags(options)}"
+        command = COMMANDS.get(service, service)
+        return f"apprentice {command} --robot {robot} {bus_flags(options)}"
     if options.connect:
         return f"apprentice up{robot_flag} --listen {options.connect[0]}"
     if options.listen:

@@ -29,6 +29,7 @@ LAYERS = (
     "box-blue",
     "box",
     "boundary",
+    "label",
     "cursor",
     "robot",
 )
@@ -149,13 +150,21 @@ def paint_waypoints(canvas: Canvas, frame: CellFrame, waypoints: Sequence[Point]
         canvas.put(*frame.cell(point.x, point.y), "+", "waypoint")
 
 
-def paint_boundaries(canvas: Canvas, frame: CellFrame, marks: Sequence[BoundaryMark]) -> None:
-    """Write each boundary's number where it happened (like the paper's Figure 1).
+def paint_boundaries(
+    canvas: Canvas,
+    frame: CellFrame,
+    marks: Sequence[BoundaryMark],
+    labels: dict[int, str] | None = None,
+) -> None:
+    """Write each boundary's number where it happened (like the paper's Figure 1), and
+    with ``labels`` (index -> behavior of the segment it closed) that name after it.
 
     Marks never cover each other: one that falls where an earlier one is written moves
-    to the nearest free place on its row (then the rows above and below).
+    to the nearest free place on its row (then the rows above and below). A label runs
+    right of its number into free cells only, cut short before another mark's.
     """
     taken: set[tuple[int, int]] = set()
+    placed: list[tuple[int, int, int]] = []
     for mark in marks:
         col, row = frame.cell(mark.x, mark.y)
         digits = str(mark.index)
@@ -170,6 +179,30 @@ def paint_boundaries(canvas: Canvas, frame: CellFrame, marks: Sequence[BoundaryM
         taken.update(cells)
         # A gap either side, so marks 3 and 4 side by side never read "34".
         taken.update({(cells[0][0] - 1, cells[0][1]), (cells[-1][0] + 1, cells[-1][1])})
+        placed.append((mark.index, cells[-1][0] + 1, cells[-1][1]))
+    for index, col, row in placed if labels else []:
+        _paint_label(canvas, frame, taken, col, row, (labels or {}).get(index, ""))
+
+
+#: Longest label written beside a boundary's number on the map.
+LABEL_CELLS = 14
+
+
+def _paint_label(
+    canvas: Canvas, frame: CellFrame, taken: set[tuple[int, int]], col: int, row: int, name: str
+) -> None:
+    cells: list[tuple[int, int]] = []
+    for i in range(min(len(name), LABEL_CELLS) + 1):  # +1: the space after the number
+        cell = (col + i, row)
+        if (i and cell in taken) or not frame.contains_cell(*cell):
+            break
+        cells.append(cell)
+    if len(cells) < 4:
+        return  # no room for a readable label here
+    text = name if len(cells) > len(name) else name[: len(cells) - 2] + "…"
+    for (c, r), glyph in zip(cells[1:], text, strict=False):
+        canvas.put(c, r, glyph, "label")
+    taken.update(cells)
 
 
 #: Where a boundary mark may move to when its cell is taken: right, left, then a row off.

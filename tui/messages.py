@@ -12,13 +12,17 @@ from typing import Any
 from textual.message import Message
 
 from protocol.messages import (
+    BehaviorRenamed,
     Boundary,
     CommandReply,
     DemoEnded,
     DemoStarted,
     DemoSummary,
     FeatureSpecs,
+    PerformanceStatus,
     Point,
+    RepertoireView,
+    SegmentLabel,
     WorldMap,
 )
 
@@ -114,4 +118,29 @@ class PickRefused(Message):
 
     def __init__(self, reason: str) -> None:
         super().__init__()
+        self.reason = reason
+
+
+class LabelReceived(Message):
+    """The skills service labeled a segment, or a behavior was renamed (labels key)."""
+
+    def __init__(self, message: SegmentLabel | BehaviorRenamed) -> None:
+        super().__init__()
+        self.message = message
+
+
+class PerformanceReceived(Message):
+    """How a performance the skills service runs goes (started, a step, the end)."""
+
+    def __init__(self, status: PerformanceStatus) -> None:
+        super().__init__()
+        self.status = status
+
+
+class RepertoireReceived(Message):
+    """The skills service answered with its repertoire (``None``: it did not answer)."""
+
+    def __init__(self, view: RepertoireView | None, reason: str = "") -> None:
+        super().__init__()
+        self.view = view
         self.reason = reason

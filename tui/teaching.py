@@ -69,6 +69,11 @@ class Teaching:
             f"start it with '{self.hint(service)}'"
         )
 
+    def missing(self, service: str) -> str | None:
+        """Why nothing can be asked of ``service`` now (it is not running), or ``None``."""
+        refused = self._need(service)
+        return refused.reason if refused is not None else None
+
     def _robot_missing(self) -> Refuse | None:
         return self._need("robot")
 

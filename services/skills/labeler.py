@@ -78,6 +78,13 @@ class Labeler:
         self.open: dict[str, _Open] = {}
         self.done: set[str] = set()
         self.learned: list[DemoRecord] = []
+        #: Names of demonstrations to label without learning from (performances, issue 19).
+        self.performances: set[str] = set()
+
+    def label_only(self, name: str) -> None:
+        """Label, but do not learn from, the demonstration that starts as ``name`` (a
+        performance the service runs itself)."""
+        self.performances.add(name)
 
     # --- inputs ----------------------------------------------------------------------------
 
@@ -174,9 +181,10 @@ class Labeler:
         assert summary is not None
         del self.open[demo.demo]
         self.done.add(demo.demo)
-        folder = "tracks" if self.learn else "performances"
+        learn = self.learn and demo.name not in self.performances
+        folder = "tracks" if learn else "performances"
         wanted = f"{self.robot}-{demo.name or demo.demo}"
-        record_id = self.repertoire.unique_demo_id(wanted) if self.learn else wanted
+        record_id = self.repertoire.unique_demo_id(wanted) if learn else wanted
         samples = self.recorder.between(summary.t_start, summary.t_end)
         closing = {
             b.index: sorted({f"{c.feature}:{c.kind}" for c in b.candidates})
@@ -207,7 +215,7 @@ class Labeler:
         record = DemoRecord(
             record_id, self.robot, demo.demo, world, segments, demo.name, demo.salient, track_rel
         )
-        if not self.learn:
+        if not learn:
             for seg in record.segments:
                 label = demo.labels.get(seg.index)
                 if label is not None:

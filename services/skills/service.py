@@ -32,6 +32,7 @@ from protocol import keys
 from protocol.bus import wait_for_map
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
+    BehaviorRenamed,
     Boundary,
     CommandReply,
     DemoEnded,
@@ -48,6 +49,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
+from services.skills import performing
 from services.skills.labeler import Labeler
 from services.skills.repertoire import THRESHOLD, Repertoire
 
@@ -130,6 +132,9 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
                 keys.repertoire_key(robot), lambda q: inbox.put(("repertoire", q))
             )
         )
+        declared.append(
+            performing.serve(session, robot, config.store, label_only=labeler.label_only)
+        )
         # The token last: whoever sees it can use every key the service serves.
         declared.append(session.liveliness().declare_token(keys.alive_key(robot, "skills")))
         fetcher = threading.Thread(
@@ -146,7 +151,7 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
             now = time.monotonic()
             if kind:
                 try:
-                    _handle(labeler, config, kind, item, now)
+                    _handle(labeler, config, kind, item, now, labels)
                 except ProtocolError as exc:
                     key = item[0] if isinstance(item, tuple) else kind
                     if now - warned.get(key, -1e9) > 5.0:
@@ -164,7 +169,9 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
 _ROBOT_TYPES = {"state": RobotState, "scan": Scan, "detections": Detections}
 
 
-def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: float) -> None:
+def _handle(
+    labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: float, labels: Any
+) -> None:
     if kind == "map":
         labeler.recorder.set_map(item)
     elif kind == "robot":
@@ -195,7 +202,7 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
         elif isinstance(event, DemoSummary):
             labeler.on_summary(event, now)
     elif kind == "rename":
-        _rename(labeler, item)
+        _rename(labeler, item, labels)
     elif kind == "repertoire":
         with item:
             view = RepertoireView(
@@ -203,15 +210,17 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
                 demos=len(labeler.repertoire.data.demos),
                 behaviors=labeler.repertoire.info(),
                 path=str(config.repertoire_path),
+                tasks=performing.saved_tasks(config.store),
             )
             item.reply(item.key_expr, encode(view), encoding=JSON)
 
 
-def _rename(labeler: Labeler, query: zenoh.Query) -> None:
+def _rename(labeler: Labeler, query: zenoh.Query, labels: Any) -> None:
     with query:
         payload = query.payload.to_bytes() if query.payload is not None else b""
         try:
             command = decode(payload, RenameBehavior)
+            old = labeler.repertoire.find(command.behavior).name
             behavior = labeler.repertoire.rename(command.behavior, command.name)
             labeler.repertoire.save()
         except (ProtocolError, ApprenticeError) as exc:
@@ -219,6 +228,11 @@ def _rename(labeler: Labeler, query: zenoh.Query) -> None:
             query.reply_err(encode(CommandReply(accepted=False, reason=str(exc))), encoding=JSON)
             return
         log.info("behavior %s renamed %r", behavior.id, behavior.name)
+        # In band with the labels: every view (and a late one, from history) renames it.
+        renamed = BehaviorRenamed(
+            robot=labeler.robot, behavior=behavior.id, name=behavior.name, old=old
+        )
+        labels.put(encode(renamed), encoding=JSON)
         query.reply(query.key_expr, encode(CommandReply(accepted=True)), encoding=JSON)
 
 

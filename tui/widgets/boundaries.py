@@ -1,6 +1,15 @@
-"""The boundary log: each boundary as it arrives, demonstration events, and the summary."""
+"""The boundary log: one line per boundary, with the behavior of the segment it closed.
+
+``#3 71.1s approach-red → carry · wall.left``: boundary 3 at 71.1 s closed a segment of
+``approach-red``, the next is ``carry`` (once the skills service labeled it), and the
+features that agreed on it. Every line is one line: at 80 columns the log is ~32 cells
+wide, so a long line ends in ``…`` instead of wrapping and pushing boundaries out. A
+label that comes late, or changes (a rename), rewrites its line in place.
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 from rich.text import Text
 from textual import events
@@ -11,12 +20,20 @@ from protocol.messages import Boundary, DemoStarted, DemoSummary
 from services.segmenter import methods
 
 
-def boundary_text(boundary: Boundary) -> Text:
-    """``#2 14.3s wall.left wall.right`` (short: the log is narrow at 80 columns)."""
+def boundary_text(boundary: Boundary, closed: str | None = None, after: str | None = None) -> Text:
+    """``#2 14.3s wall.left wall.right``, or with labels ``#2 14.3s follow-wall → carry ·
+    wall.left wall.right`` (short: the log is narrow at 80 columns)."""
     line = Text(f"#{boundary.index}", style="bold black on yellow1")
     line.append(f" {boundary.t:.1f}s ", style="bold")
-    line.append(" ".join(boundary.features) or "(no feature)", style="cyan")
-    return line
+    features = " ".join(boundary.features) or "(no feature)"
+    if closed is None and after is None:
+        line.append(features, style="cyan")
+    else:
+        line.append(closed or "?", style="bold green")
+        line.append(" → ", style="dim")
+        line.append(after or "…", style="green" if after else "dim")
+        line.append(f" · {features}", style="cyan")
+    return _one_line(line)
 
 
 def method_text(summary: DemoSummary) -> str:
@@ -25,24 +42,32 @@ def method_text(summary: DemoSummary) -> str:
     return methods.label(summary.params)
 
 
-def summary_text(summary: DemoSummary) -> Text:
-    """The segments of a finished demonstration: a short header, one line per segment.
-
-    Short lines (``seg 2  4.1-9.8 s wall.left``): the log is 32 cells wide at 80
-    columns, so nothing but a long feature list wraps.
-    """
+def summary_text(summary: DemoSummary, last: str | None = None) -> Text:
+    """A finished demonstration in two lines: the method, then how many boundaries and
+    segments (and the last segment's behavior, which no boundary line closes)."""
     n_b, n_s = len(summary.boundaries), len(summary.segments)
     text = Text(f"■ {summary.demo} segmented ({method_text(summary)})", style="bold green")
     text.append(
         f"\n {n_b} boundar{'y' if n_b == 1 else 'ies'}, {n_s} segment{'' if n_s == 1 else 's'},"
         f" {summary.t_start:.1f}-{summary.t_end:.1f} s"
     )
-    for segment in summary.segments:
-        text.append(
-            f"\n seg {segment.index} {segment.t_start:.1f}-{segment.t_end:.1f}s "
-            + (" ".join(segment.features) or "-")
-        )
+    if last is not None and not summary.boundaries:
+        text.append(f" · {last}", style="green")
+    return _one_line(text)
+
+
+def _one_line(text: Text) -> Text:
+    text.no_wrap, text.overflow = True, "ellipsis"
     return text
+
+
+@dataclass
+class _Row:
+    """One entry of the log, and what it needs to be drawn again with new labels."""
+
+    text: Text
+    boundary: Boundary | None = None
+    summary: DemoSummary | None = None
 
 
 class BoundaryLog(RichLog):
@@ -55,27 +80,35 @@ class BoundaryLog(RichLog):
 
     def __init__(self, *, id: str | None = None, classes: str | None = None) -> None:
         super().__init__(
-            id=id, classes=classes, wrap=True, markup=False, auto_scroll=True, min_width=20
+            id=id, classes=classes, wrap=False, markup=False, auto_scroll=True, min_width=20
         )
         self.ledger = EventLedger()  # every event logged, to tell duplicates from conflicts
         self.conflicts: set[EventId] = set()
         self.summarised: set[str] = set()
-        self.entries: list[str] = []
-        self._texts: list[Text] = []
+        #: (robot, demo, segment index) -> the behavior name shown for it.
+        self.labels: dict[tuple[str, str, int], str] = {}
+        self._rows: list[_Row] = []
         self._width = 0
 
-    def _add(self, text: Text) -> None:
-        self.entries.append(text.plain)
-        self._texts.append(text)
-        self.write(text)
+    @property
+    def entries(self) -> list[str]:
+        """Every entry's plain text, as shown now (labels included)."""
+        return [row.text.plain for row in self._rows]
+
+    def _add(self, row: _Row) -> None:
+        self._rows.append(row)
+        self.write(row.text)
+
+    def _redraw(self) -> None:
+        self.clear()
+        for row in self._rows:
+            self.write(row.text)
 
     def on_resize(self, event: events.Resize) -> None:
-        """Wrap everything again for the new width (a log keeps the lines it wrapped)."""
+        """Draw everything again for the new width (a log keeps the lines it drew)."""
         if event.size.width != self._width:
             self._width = event.size.width
-            self.clear()
-            for text in self._texts:
-                self.write(text)
+            self._redraw()
 
     def add(self, event: Event) -> Verdict:
         """Log a boundary or demonstration event once.
@@ -91,23 +124,53 @@ class BoundaryLog(RichLog):
             if key in self.conflicts:
                 return "duplicate"
             self.conflicts.add(key)
-            self._add(Text(f"⚠ CONFLICT: {key[2]} of {key[1]} came twice, different", "bold red1"))
+            note = f"⚠ CONFLICT: {key[2]} of {key[1]} came twice, different"
+            self._add(_Row(_one_line(Text(note, "bold red1"))))
             return verdict
         if verdict == "duplicate":
             return verdict
         self.ledger.record(event)
         if isinstance(event, Boundary):
-            self._add(boundary_text(event))
+            self._add(_Row(self._boundary_line(event), boundary=event))
         elif isinstance(event, DemoSummary):
             self.summarised.add(event.demo)
-            self._add(summary_text(event))
+            self._add(_Row(self._summary_line(event), summary=event))
         elif isinstance(event, DemoStarted):
             names = " ".join(spec.name for spec in event.features)
-            self._add(Text(f"▶ {event.demo} started {event.t:.1f}s: {names}", style="bold"))
+            line = Text(f"▶ {event.demo} started {event.t:.1f}s: {names}", style="bold")
+            self._add(_Row(_one_line(line)))
         else:
-            self._add(Text(f"■ {event.demo} ended {event.t:.1f}s, {event.frames} frames", "bold"))
+            line = Text(f"■ {event.demo} ended {event.t:.1f}s, {event.frames} frames", "bold")
+            self._add(_Row(_one_line(line)))
         return verdict
+
+    def set_label(self, robot: str, demo: str, index: int, name: str) -> bool:
+        """Show ``name`` for segment ``index`` of ``demo``: the lines that name it are
+        drawn again in place. False when nothing shown changed."""
+        key = (robot, demo, index)
+        if self.labels.get(key) == name:
+            return False
+        self.labels[key] = name
+        changed = False
+        for row in self._rows:
+            b, s = row.boundary, row.summary
+            if b is not None and (b.robot, b.demo) == (robot, demo) and index - b.index in (0, 1):
+                row.text, changed = self._boundary_line(b), True
+            elif s is not None and (s.robot, s.demo) == (robot, demo):
+                row.text, changed = self._summary_line(s), True
+        if changed:
+            self._redraw()
+        return changed
+
+    def _boundary_line(self, b: Boundary) -> Text:
+        closed = self.labels.get((b.robot, b.demo, b.index))
+        after = self.labels.get((b.robot, b.demo, b.index + 1))
+        return boundary_text(b, closed, after)
+
+    def _summary_line(self, s: DemoSummary) -> Text:
+        last = s.segments[-1].index if s.segments else 1
+        return summary_text(s, self.labels.get((s.robot, s.demo, last)))
 
     def add_note(self, text: str, style: str = "dim") -> None:
         """Log a line of the console's own (e.g. a refused demo command)."""
-        self._add(Text(text, style=style))
+        self._add(_Row(_one_line(Text(text, style=style))))

@@ -40,6 +40,7 @@ STYLES: dict[str, Style] = {
     "planned": Style(color="green3", bgcolor="grey11"),
     "waypoint": Style(color="magenta1", bgcolor="grey11", bold=True),
     "boundary": Style(color="black", bgcolor="yellow1", bold=True),
+    "label": Style(color="yellow1", bgcolor="grey11", italic=True),
     "cursor": Style(color="black", bgcolor="cyan1"),
     "robot": Style(color="white", bgcolor="blue", bold=True),
 }
@@ -70,12 +71,16 @@ class MapView(Widget, can_focus=True):
     state: reactive[RobotState | None] = reactive(None)
     cursor: reactive[tuple[int, int] | None] = reactive(None)
     waiting: reactive[str] = reactive("Waiting for the robot's map...")
+    #: Whether each boundary's number carries the behavior of the segment it closed.
+    show_labels: reactive[bool] = reactive(False)
 
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self.track = Track()
         self.track_from = 0.0
         self.marks: list[BoundaryMark] = []
+        #: boundary index -> behavior of the segment it closed (the demo being drawn).
+        self.labels: dict[int, str] = {}
         self.keyboard = False  # the cursor shows once the arrow keys are used
         self._static: tuple[tuple[int, int, int], Canvas] | None = None
         self._strips: list[Strip] | None = None
@@ -91,7 +96,15 @@ class MapView(Widget, can_focus=True):
         """Draw the driven path, and boundary marks, from sim time ``t`` on (a new demo)."""
         self.track_from = t
         self.marks.clear()
+        self.labels.clear()
         self._invalidate()
+
+    def set_label(self, index: int, name: str) -> None:
+        """Name the behavior of segment ``index`` (drawn beside boundary ``index``)."""
+        if self.labels.get(index) != name:
+            self.labels[index] = name
+            if self.show_labels:
+                self._invalidate()
 
     def mark_boundary(self, index: int, t: float) -> bool:
         """Place boundary ``index`` where the robot was at ``t``; False if that is unknown."""
@@ -130,7 +143,7 @@ class MapView(Widget, can_focus=True):
             paint_waypoints(canvas, frame, state.waypoints)
         # Over the paths: a box and its tag stay readable where the robot drove.
         paint_boxes(canvas, frame, world, hidden=[holding] if holding else [])
-        paint_boundaries(canvas, frame, self.marks)
+        paint_boundaries(canvas, frame, self.marks, self.labels if self.show_labels else None)
         if self.cursor is not None and self.has_focus and self.keyboard:
             col, row = self.cursor
             glyph = canvas.rows[row][col][0] if frame.contains_cell(col, row) else " "
@@ -156,6 +169,9 @@ class MapView(Widget, can_focus=True):
         self._invalidate()
 
     def watch_waiting(self) -> None:
+        self._invalidate()
+
+    def watch_show_labels(self) -> None:
         self._invalidate()
 
     def on_resize(self) -> None:

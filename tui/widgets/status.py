@@ -41,6 +41,12 @@ class StatusBar(Widget):
     state: reactive[RobotState | None] = reactive(None)
     recording: reactive[str | None] = reactive(None)
     replace_mode: reactive[bool] = reactive(False)
+    #: Optional services (skills, mirror) that were up and went away: shown as down.
+    gone: reactive[frozenset[str]] = reactive(frozenset())
+    #: While recording: ``seg 4 after carry``, the segment under way and the last label.
+    behavior: reactive[str] = reactive("")
+    #: A performance under way: ``▶ pick-place 3/7 carry``.
+    performing: reactive[str] = reactive("")
 
     def render(self) -> Text:
         """The status line; on a narrow terminal the services that are up shrink to a
@@ -56,7 +62,8 @@ class StatusBar(Widget):
         text = Text(f" {self.robot} ", style="bold reverse")
         for name, count in self.doubled:  # first: a conflict must never be cut off
             text.append(f" ⚠ {count} {name}s ", style="bold white on red1")
-        names = (*REQUIRED, *sorted(self.services - set(REQUIRED) - {"console"}))
+        optional = (self.services | self.gone) - set(REQUIRED) - {"console"}
+        names = (*REQUIRED, *sorted(optional))
         up = [name for name in names if name in self.services]
         for name in names:
             if compact and name in self.services:
@@ -70,6 +77,11 @@ class StatusBar(Widget):
         if self.recording:  # before the rest: it must not be cut off on a narrow terminal
             text.append(" │ ", style="dim")
             text.append(f"● REC {self.recording}", style="bold red1")
+            if self.behavior:
+                text.append(f" {self.behavior}", style="green")
+        if self.performing:
+            text.append(" │ ", style="dim")
+            text.append(self.performing, style="bold magenta")
         state = self.state
         text.append(" │ ", style="dim")
         text.append(f"t {state.t:.1f} s" if state is not None else "t --")
