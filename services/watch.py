@@ -12,13 +12,15 @@ content (two segmenters for one robot) is reported on stderr as a CONFLICT. Miss
 samples (miss detection) are reported on stderr. Boundary k arriving
 before 1..k-1 (zenoh 1.10 can drop history a live sample overtook) makes the watcher
 fetch the cache once more, so they still print, in order.
+
+The skills service's ``labels_key`` is watched the same way: each segment's behavior
+label prints after the boundary that closed it, a rename as one line (:mod:`services.watch_print`).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import logging
 import queue
 import sys
@@ -35,18 +37,17 @@ import zenoh.ext as zext
 from protocol import keys
 from protocol.bus import Inbox, Throttle, alive_now, payload_of, service_name
 from protocol.errors import ApprenticeError, ProtocolError
-from protocol.events import MEMORY, Event, EventId, EventLedger, conflict_text, event_id
+from protocol.events import Event, event_id
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
+    BehaviorRenamed,
     Boundary,
-    DemoEnded,
     DemoEvent,
-    DemoStarted,
     DemoSummary,
+    LabelStream,
+    SegmentLabel,
     SegmentStream,
     decode,
-    encode,
-    to_builtins,
 )
 from protocol.session import (
     add_zenoh_arguments,
@@ -57,7 +58,20 @@ from protocol.session import (
     wait_for_peers,
 )
 from services.logs import add_log_level_argument, setup_logging
-from services.segmenter import methods
+from services.watch_print import (
+    HISTORY_MAX,
+    HISTORY_QUIET,
+    Printer,
+    event_time,
+    format_event,
+    format_label,
+    format_rename,
+)
+
+__all__ = ["WatchConfig", "event_id", "format_event", "format_label", "format_rename", "run"]
+
+#: The printer's old name (tests and the fuzz suite build it directly).
+_Printer = Printer
 
 log = logging.getLogger("apprentice.watch")
 
@@ -88,34 +102,6 @@ class WatchConfig:
             raise ApprenticeError(
                 f"--timeout must be a positive number of seconds, got {self.timeout}"
             )
-
-
-def format_event(event: Event) -> list[str]:
-    """The readable line(s) for one event (a summary gets one more line per segment)."""
-    head = f"{event.robot} {event.demo} "
-    if isinstance(event, Boundary):
-        return [
-            f"{head} boundary {event.index} at t={event.t:.2f} s  "
-            f"{'+'.join(event.features) or '-'}  score {event.score:.2f}"
-        ]
-    if isinstance(event, DemoStarted):
-        names = ", ".join(spec.name for spec in event.features) or "no features"
-        label = f" ({event.name})" if event.name else ""
-        return [f"{head} started{label} at t={event.t:.2f} s  {names} at {event.rate:g} Hz"]
-    if isinstance(event, DemoEnded):
-        where = f"  log {event.log}" if event.log else ""
-        return [f"{head} ended at t={event.t:.2f} s after {event.frames} frames{where}"]
-    lines = [
-        f"{head} summary  {len(event.boundaries)} boundaries, {len(event.segments)} segments, "
-        f"t={event.t_start:.2f}-{event.t_end:.2f} s  (method {methods.label(event.params)}: "
-        f"{methods.describe(event.params)})"
-    ]
-    for segment in event.segments:
-        lines.append(
-            f"    segment {segment.index}  t={segment.t_start:.2f}-{segment.t_end:.2f} s  "
-            f"{'+'.join(segment.features) or '-'}"
-        )
-    return lines
 
 
 def run(
@@ -154,7 +140,8 @@ def run(
     # can be missed.
     wait_for_peers(session, timeout=min(2.0, config.timeout or 2.0))
     try:
-        for key in (keys.demo_key(config.robot), keys.boundaries_key(config.robot)):
+        watched = (keys.demo_key, keys.boundaries_key, keys.labels_key)
+        for key in (of(config.robot) for of in watched):
             subscriber = zext.declare_advanced_subscriber(
                 session,
                 key,
@@ -165,7 +152,7 @@ def run(
             )
             subscribers.append(subscriber)
             listeners.append(subscriber.sample_miss_listener(missed(key)))
-        log.info("watching boundaries and demonstration events of %s", config.robot)
+        log.info("watching boundaries, demonstration events and labels of %s", config.robot)
         return _print_loop(
             inbox, partial(cached_boundaries, session), config, stop, deadline, out, err
         )
@@ -174,100 +161,6 @@ def run(
             listener.undeclare()
         for subscriber in subscribers:
             subscriber.undeclare()
-
-
-#: The history burst is over once no event came for HISTORY_QUIET s (or after HISTORY_MAX).
-HISTORY_QUIET, HISTORY_MAX = 0.3, 2.0
-_KIND_ORDER = {DemoStarted: 0, Boundary: 1, DemoEnded: 2, DemoSummary: 3}
-
-
-def event_time(event: Event) -> tuple[float, int, int]:
-    """Sort key of an event: its sim time, then started < boundary < ended < summary."""
-    t = event.t_end if isinstance(event, DemoSummary) else event.t
-    index = event.index if isinstance(event, Boundary) else 0
-    return t, _KIND_ORDER[type(event)], index
-
-
-class _Printer:
-    """Prints each event once, and reports events that contradict one already printed.
-
-    Boundaries and the summary after them come in band on one key, in order, so nothing
-    is held. The same event twice (a restarted segmenter publishes a demonstration again)
-    is printed once; the same event with other content (two segmenters with different
-    parameters on one robot) is a conflict: reported on stderr, never merged silently.
-    """
-
-    def __init__(
-        self,
-        config: WatchConfig,
-        out: TextIO,
-        refetch: Callable[[str], list[Boundary]] | None = None,
-        err: TextIO | None = None,
-    ) -> None:
-        self._config = config
-        self._out = out
-        self._err = err or sys.stderr
-        self._refetch = refetch
-        self._refetched: set[tuple[str, str]] = set()
-        self.seen = EventLedger(MEMORY)  # to tell duplicates from conflicts
-        self.boundaries = 0
-        self.conflicts: list[EventId] = []
-
-    def event(self, event: Event, now: float = 0.0) -> None:
-        """Print ``event`` unless it was printed before; report it if it contradicts that."""
-        verdict = self.seen.judge(event)
-        if verdict == "conflict":
-            key = event_id(event)
-            self._conflict(key, self.seen.first(key) or b"", encode(event))
-        if verdict != "new":
-            return
-        if isinstance(event, Boundary):
-            self._fill_gap(event)
-        self._print(event)
-
-    def release(self, now: float) -> None:
-        """Nothing is held any more (kept for the loop's sake)."""
-
-    def _conflict(self, key: EventId, first: bytes, other: bytes) -> None:
-        self.conflicts.append(key)
-        print(
-            f"apprentice watch: warning: CONFLICT: {conflict_text(key)}: kept "
-            f"{first.decode()}, other {other.decode()}",
-            file=self._err,
-            flush=True,
-        )
-
-    def _fill_gap(self, boundary: Boundary) -> None:
-        """Boundary k came but not 1..k-1: fetch them from the cache (once per demo).
-
-        Zenoh 1.10's advanced subscriber can drop history that a live sample overtook
-        while it was joining; the publisher's cache still has it.
-        """
-        demo = (boundary.robot, boundary.demo)
-        if self._refetch is None or demo in self._refetched:
-            return
-        earlier = {
-            (boundary.robot, boundary.demo, f"boundary {i}") for i in range(1, boundary.index)
-        }
-        if earlier <= self.seen.keys():
-            return
-        self._refetched.add(demo)
-        cached = [
-            b
-            for b in self._refetch(boundary.robot)
-            if b.demo == boundary.demo and b.index < boundary.index
-        ]
-        for b in sorted(cached, key=lambda b: b.index):
-            self._print(b)
-
-    def _print(self, event: Event) -> None:
-        if not self.seen.record(event):
-            return
-        self.boundaries += isinstance(event, Boundary)
-        if self._config.json:
-            print(json.dumps(to_builtins(event), separators=(",", ":")), file=self._out, flush=True)
-        else:
-            print("\n".join(format_event(event)), file=self._out, flush=True)
 
 
 def cached_boundaries(session: zenoh.Session, robot: str) -> list[Boundary]:
@@ -297,7 +190,7 @@ def _print_loop(
     out: TextIO,
     err: TextIO,
 ) -> int:
-    printer = _Printer(config, out, refetch, err)
+    printer = Printer(config, out, refetch, err)
     # History comes from several caches over two keys, in no order across them: gather
     # the first burst and print it in time order, then live events as they come.
     history: list[Event] | None = []
@@ -328,7 +221,9 @@ def _print_loop(
             )
             continue
         event = _decode(key, payload, err)
-        if event is not None and history is not None:
+        if isinstance(event, SegmentLabel | BehaviorRenamed):
+            printer.label(event, time.monotonic())  # held until its boundary is out
+        elif event is not None and history is not None:
             history.append(event)
             last = time.monotonic()
         elif event is not None:
@@ -341,8 +236,12 @@ def _print_loop(
 _WARNINGS = Throttle(log)
 
 
-def _decode(key: str, payload: bytes, err: TextIO) -> Event | None:
+def _decode(key: str, payload: bytes, err: TextIO) -> Event | SegmentLabel | BehaviorRenamed | None:
     try:
+        if key.endswith("/labels"):
+            keys.parse_labels_key(key)
+            label: SegmentLabel | BehaviorRenamed = decode(payload, LabelStream)
+            return label
         if key.endswith("/boundaries"):
             keys.parse_boundaries_key(key)
             message: Event = decode(payload, SegmentStream)
@@ -366,7 +265,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="apprentice watch",
         description="Print behavior boundaries and demonstration events (started, ended, "
-        "summary with segments) as they arrive, one readable line each or JSON lines. "
+        "summary with segments) as they arrive, each segment's behavior label after its "
+        "boundary and each rename, one readable line each or JSON lines. "
         "Joining late prints the current demonstration's history first; duplicates are "
         "dropped; missed samples are reported on stderr.",
         formatter_class=HelpFormatter,

@@ -276,7 +276,7 @@ def test_the_command_exits_1_short_of_its_count_and_0_on_ctrl_c(zenoh_endpoint: 
         first = watcher.stderr.readline()
         if "no Apprentice service" in first:  # nothing else on this bus: it says so first
             first = watcher.stderr.readline()
-        assert "watching boundaries and demonstration events of r1" in first, first
+        assert "watching boundaries, demonstration events and labels of r1" in first, first
         watcher.send_signal(signal.SIGINT)
         _, stderr = watcher.communicate(timeout=30)
     finally:
