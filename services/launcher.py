@@ -2,7 +2,7 @@
 
 ``apprentice up`` (supervised child processes), ``apprentice demo`` (one process per
 service) and the in-process demo (one thread per service, its argv parsed by the
-service's own parser) all start the robot, feature, segmenter and mirror services from
+service's own parser) all start the robot, feature, segmenter, mirror and skills services from
 :meth:`Launch.argv`. A flag added to a service is added here once, and the three ways
 of running agree by construction.
 
@@ -24,7 +24,7 @@ from protocol import keys
 from protocol.errors import ApprenticeError
 
 #: The services of one stack, in start order (the robot first: the others ask it for its map).
-SERVICES = ("robot", "features", "segmenter", "mirror")
+SERVICES = ("robot", "features", "segmenter", "mirror", "skills")
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,9 @@ class Launch:
     log_dir: Path = Path("out/logs")
     #: Whether to start the mirror (Rerun).
     mirror: bool = True
+    #: Whether to start the skills service (labels, repertoire), and where its store is.
+    skills: bool = False
+    skills_store: Path = Path("out/skills")
     viewer: Viewer | None = None
     #: Extra flags of the segmenter service (``--method NAME``, parameters; see segmenter_flags).
     segmenter_args: tuple[str, ...] = ()
@@ -66,7 +69,8 @@ class Launch:
     @property
     def services(self) -> tuple[str, ...]:
         """The services this launch starts, in start order."""
-        return SERVICES if self.mirror else SERVICES[:-1]
+        off = {"mirror": not self.mirror, "skills": not self.skills}
+        return tuple(s for s in SERVICES if not off.get(s, False))
 
     def argv(self, service: str, *, save: Path | None = None) -> list[str]:
         """``apprentice <service> ...`` arguments (without ``apprentice``) for ``service``.
@@ -92,6 +96,10 @@ class Launch:
                 args += ["--web-port", str(self.viewer.web_port)]
                 args += ["--grpc-port", str(self.viewer.grpc_port)]
             return [*args, *common]
+        if service == "skills":
+            # The log level is the skills command's own flag, before its subcommand.
+            serve = ["skills", "--log-level", self.log_level, "serve", "--robot", self.robot]
+            return [*serve, "--store", str(self.skills_store), *common[4:]]
         raise ApprenticeError(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
 
 

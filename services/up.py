@@ -1,4 +1,4 @@
-"""``apprentice up``: robot, features, segmenter and mirror on this machine, supervised.
+"""``apprentice up``: robot, features, segmenter, mirror and skills on this machine, supervised.
 
 ``up`` hosts the bus: its own Zenoh session is a router listening on ``--listen``, and
 every service is a child process (``python -m services.cli <service>``) connecting to it
@@ -84,6 +84,8 @@ class UpConfig:
     tls: Path | None = None
     #: Where the viewer binds; default the --listen host on a loopback bus, else 127.0.0.1.
     viewer_bind: str | None = None
+    #: Whether to run the skills service (behavior labels; its store is OUT/skills).
+    skills: bool = True
 
     def __post_init__(self) -> None:
         keys.validate_robot(self.robot)
@@ -190,7 +192,14 @@ class UpConfig:
             else None,
             segmenter_args=self.segmenter_args,
             log_level=self.log_level,
+            skills=self.skills,
+            skills_store=self.out / "skills",
         )
+
+    @property
+    def services(self) -> tuple[str, ...]:
+        """The services this ``up`` runs, in start order."""
+        return self.launch().services
 
     def service_argv(self, service: str, start: int) -> list[str]:
         """``apprentice <service> ...`` arguments of the ``start``-th start of ``service``."""
@@ -233,7 +242,7 @@ def banner(config: UpConfig, viewer_url: str | None) -> str:
     join = f"--robot {config.robot} --connect {config.connect} --no-multicast"
     secured = ", authenticated" if config.secured else ""
     lines = [
-        f"apprentice up: ready: {', '.join(SERVICES)} of robot {config.robot} are alive "
+        f"apprentice up: ready: {', '.join(config.services)} of robot {config.robot} are alive "
         f"(world {config.world}, bus {config.endpoint}{secured})",
         f"  console:  {config.join_env('console')}apprentice console {join}",
         f"  watch:    {config.join_env('watcher')}apprentice watch {join}",
@@ -242,7 +251,8 @@ def banner(config: UpConfig, viewer_url: str | None) -> str:
         lines.append(f"  viewer:   {viewer_url or config.viewer_url}")
     lines += [
         f"  logs:     {config.out / 'logs'} (feature logs), "
-        f"{config.out / 'recordings'} (Rerun recordings)",
+        f"{config.out / 'recordings'} (Rerun recordings)"
+        + (f", {config.out / 'skills'} (behaviors)" if config.skills else ""),
         "Ctrl-C stops everything.",
     ]
     return "\n".join(lines)
@@ -312,10 +322,11 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     """Supervise the services until ``stop`` is set; 1 when a service exhausted its restarts."""
     (config.out / "logs").mkdir(parents=True, exist_ok=True)
     (config.out / "recordings").mkdir(parents=True, exist_ok=True)
+    services = config.services
     output = _Output()
     specs = [
         ChildSpec(name, _service_command(config, name), env=child_env(config, name))
-        for name in SERVICES
+        for name in services
     ]
     policy = RestartPolicy(max_restarts=config.max_restarts, grace=config.grace)
     supervisor = Supervisor(specs, policy, output)
@@ -324,13 +335,13 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
         "Zenoh router listening on %s (%s); starting %s",
         config.endpoint,
         "authenticated, access-controlled" if config.secured else "open: loopback only",
-        ", ".join(SERVICES),
+        ", ".join(services),
     )
     supervisor.start()
     try:
         _watch(config, supervisor, presence, changes, output, stop)
     finally:
-        log.info("stopping %s", ", ".join(SERVICES))
+        log.info("stopping %s", ", ".join(services))
         supervisor.stop()
         presence.close()
     if supervisor.failed:
@@ -349,6 +360,7 @@ def _watch(
     stop: threading.Event,
 ) -> None:
     """The supervision loop: restarts, readiness, presence changes, until stop or failure."""
+    services = config.services
     ready = False
     complete = False
     started = time.monotonic()
@@ -357,9 +369,9 @@ def _watch(
         supervisor.poll()
         while not changes.empty():
             service, alive = changes.get()
-            if service in SERVICES and ready:
+            if service in services and ready:
                 log.info("%s of %s is %s", service, config.robot, "alive" if alive else "gone")
-        missing = presence.missing(SERVICES)
+        missing = presence.missing(services)
         if not missing and not complete:
             if not ready:
                 print(banner(config, output.viewer_url), flush=True)
@@ -385,8 +397,8 @@ def parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(
         prog="apprentice up",
-        description="Start the robot, feature, segmenter and mirror services on this machine "
-        "as supervised child processes on one local Zenoh bus: print where to connect "
+        description="Start the robot, feature, segmenter, mirror and skills services on this "
+        "machine as supervised child processes on one local Zenoh bus: print where to connect "
         "(console, watch, the Rerun web viewer), restart a service that dies, stop them all "
         "on Ctrl-C or SIGTERM.",
         formatter_class=HelpFormatter,
@@ -445,6 +457,11 @@ def parser() -> argparse.ArgumentParser:
         help="where feature logs (DIR/logs) and Rerun recordings (DIR/recordings) go",
     )
     p.add_argument("--no-viewer", action="store_true", help="do not serve the Rerun web viewer")
+    p.add_argument(
+        "--no-skills",
+        action="store_true",
+        help="do not run the skills service (behavior labels, the repertoire in OUT/skills)",
+    )
     p.add_argument("--web-port", type=int, default=9090, metavar="P", help="web viewer port")
     p.add_argument("--grpc-port", type=int, default=9876, metavar="P", help="viewer gRPC port")
     p.add_argument(
@@ -531,6 +548,7 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
         credentials=args.credentials,
         tls=args.tls,
         viewer_bind=args.viewer_bind,
+        skills=not args.no_skills,
     )
 
 

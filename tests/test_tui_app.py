@@ -387,6 +387,8 @@ def test_features_choice_meters_and_demo_start(bus: tuple[ScriptedPeer, zenoh.Se
         listing = app.query_one("#feature-list")
         await until(pilot, lambda: listing.option_count == 3, "the registry")  # type: ignore[attr-defined]
         assert listing.selected == ["wall.left", "wall.right"]  # type: ignore[attr-defined]
+        # The panel lays out again once the registry is in (a frame later).
+        await until(pilot, lambda: "▐ ▌ robot.speed" in screen_text(app), "the list drawn")
         text = screen_text(app)
         assert "0..2.5 m · clearance on the left" in text
         assert "▐X▌ wall.left" in text and "▐ ▌ robot.speed" in text  # ticked or not, in text

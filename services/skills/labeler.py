@@ -134,7 +134,7 @@ class Labeler:
                     keep.append(p)
             demo.pending = keep
             if demo.summary is not None and not demo.pending:
-                self._learn(demo)
+                out.extend(self._learn(demo))
         return out
 
     # --- work --------------------------------------------------------------------------------
@@ -176,7 +176,7 @@ class Labeler:
         )
         return label
 
-    def _learn(self, demo: _Open) -> None:
+    def _learn(self, demo: _Open) -> list[SegmentLabel]:
         summary = demo.summary
         assert summary is not None
         del self.open[demo.demo]
@@ -227,7 +227,7 @@ class Labeler:
             path.write_bytes(msgspec.json.format(msgspec.json.encode(record), indent=2))
             self.learned.append(record)
             log.info("%s: performance %s labeled (%s)", self.robot, record_id, path)
-            return
+            return []
         self.repertoire.add_demo(record)
         path = self.repertoire.save()
         self.learned.append(record)
@@ -240,3 +240,18 @@ class Labeler:
             len(self.repertoire.behaviors),
             path,
         )
+        return self._relabeled(demo, record)
+
+    def _relabeled(self, demo: _Open, record: DemoRecord) -> list[SegmentLabel]:
+        """The labels published live that learning changed (re-clustering can move a
+        segment to another behavior, or rename its behavior): published again, so every
+        view shows what the repertoire now holds (issue 19)."""
+        again: list[SegmentLabel] = []
+        names = {b.id: b.name for b in self.repertoire.behaviors}
+        for seg in record.segments:
+            live = demo.labels.get(seg.index)
+            name = names.get(seg.behavior)
+            if live is None or name is None or (live.behavior, live.name) == (seg.behavior, name):
+                continue
+            again.append(msgspec.structs.replace(live, behavior=seg.behavior, name=name, new=False))
+        return again

@@ -88,6 +88,8 @@ class Performer:
             reliability=zenoh.Reliability.RELIABLE,
             cache=zext.CacheConfig(max_samples=STATUS_HISTORY),
             publisher_detection=True,
+            # Sequence numbers (and not timestamps, which the session may not make).
+            sample_miss_detection=zext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=1.0),
         )
         self._queryable = session.declare_queryable(
             keys.skills_cmd_key(robot, "perform"), self._on_query

@@ -20,19 +20,26 @@ from protocol.messages import Boundary, DemoStarted, DemoSummary
 from services.segmenter import methods
 
 
-def boundary_text(boundary: Boundary, closed: str | None = None, after: str | None = None) -> Text:
+def boundary_text(
+    boundary: Boundary,
+    closed: str | None = None,
+    after: str | None = None,
+    width: int | None = None,
+) -> Text:
     """``#2 14.3s wall.left wall.right``, or with labels ``#2 14.3s follow-wall → carry ·
-    wall.left wall.right`` (short: the log is narrow at 80 columns)."""
+    wall.left wall.right``. Where ``width`` cells cannot hold ``closed → after``, the
+    next segment's name is left out (its own boundary line, or the summary, shows it)."""
     line = Text(f"#{boundary.index}", style="bold black on yellow1")
     line.append(f" {boundary.t:.1f}s ", style="bold")
     features = " ".join(boundary.features) or "(no feature)"
     if closed is None and after is None:
         line.append(features, style="cyan")
-    else:
-        line.append(closed or "?", style="bold green")
+        return _one_line(line)
+    line.append(closed or "?", style="bold green")
+    if width is None or line.cell_len + 3 + len(after or "…") <= width:
         line.append(" → ", style="dim")
         line.append(after or "…", style="green" if after else "dim")
-        line.append(f" · {features}", style="cyan")
+    line.append(f" · {features}", style="cyan")
     return _one_line(line)
 
 
@@ -43,16 +50,18 @@ def method_text(summary: DemoSummary) -> str:
 
 
 def summary_text(summary: DemoSummary, last: str | None = None) -> Text:
-    """A finished demonstration in two lines: the method, then how many boundaries and
-    segments (and the last segment's behavior, which no boundary line closes)."""
+    """A finished demonstration in one line: the last segment's behavior (which no
+    boundary line closes) first, then the method and how many boundaries and segments."""
     n_b, n_s = len(summary.boundaries), len(summary.segments)
-    text = Text(f"■ {summary.demo} segmented ({method_text(summary)})", style="bold green")
+    text = Text(f"■ {summary.demo} ", style="bold green")
+    if last is not None:
+        text.append(f"#{n_s} {last}", style="bold green")
+        text.append(" · ", style="dim")
+    text.append(f"segmented ({method_text(summary)}): ", style="green")
     text.append(
-        f"\n {n_b} boundar{'y' if n_b == 1 else 'ies'}, {n_s} segment{'' if n_s == 1 else 's'},"
+        f"{n_b} boundar{'y' if n_b == 1 else 'ies'}, {n_s} segment{'' if n_s == 1 else 's'},"
         f" {summary.t_start:.1f}-{summary.t_end:.1f} s"
     )
-    if last is not None and not summary.boundaries:
-        text.append(f" · {last}", style="green")
     return _one_line(text)
 
 
@@ -68,6 +77,10 @@ class _Row:
     text: Text
     boundary: Boundary | None = None
     summary: DemoSummary | None = None
+    #: The demonstration whose end this row tells (its summary then takes the row).
+    ended: tuple[str, str] | None = None
+    #: Sim time it is about (rows stay in time order when history comes out of order).
+    t: float | None = None
 
 
 class BoundaryLog(RichLog):
@@ -96,12 +109,21 @@ class BoundaryLog(RichLog):
         return [row.text.plain for row in self._rows]
 
     def _add(self, row: _Row) -> None:
-        self._rows.append(row)
-        self.write(row.text)
+        """Append ``row``, or insert it in time order when it is about an earlier time
+        (a late console hears the demo key's history after the boundaries')."""
+        if row.t is None or all(r.t is None or r.t <= row.t for r in self._rows):
+            self._rows.append(row)
+            self.write(row.text)
+            return
+        at = next(i for i, r in enumerate(self._rows) if r.t is not None and r.t > row.t)
+        self._rows.insert(at, row)
+        self._redraw()
 
     def _redraw(self) -> None:
         self.clear()
         for row in self._rows:
+            if row.boundary is not None:
+                row.text = self._boundary_line(row.boundary)
             self.write(row.text)
 
     def on_resize(self, event: events.Resize) -> None:
@@ -131,17 +153,26 @@ class BoundaryLog(RichLog):
             return verdict
         self.ledger.record(event)
         if isinstance(event, Boundary):
-            self._add(_Row(self._boundary_line(event), boundary=event))
+            self._add(_Row(self._boundary_line(event), boundary=event, t=event.t))
         elif isinstance(event, DemoSummary):
             self.summarised.add(event.demo)
-            self._add(_Row(self._summary_line(event), summary=event))
+            row = _Row(self._summary_line(event), summary=event, t=event.t_end)
+            ended = next((r for r in self._rows if r.ended == (event.robot, event.demo)), None)
+            if ended is None:
+                self._add(row)
+            else:  # one line per demonstration's end: the summary says more than "ended"
+                self._rows.remove(ended)
+                self._add(row)
+                self._redraw()
         elif isinstance(event, DemoStarted):
             names = " ".join(spec.name for spec in event.features)
             line = Text(f"▶ {event.demo} started {event.t:.1f}s: {names}", style="bold")
-            self._add(_Row(_one_line(line)))
+            self._add(_Row(_one_line(line), t=event.t))
         else:
             line = Text(f"■ {event.demo} ended {event.t:.1f}s, {event.frames} frames", "bold")
-            self._add(_Row(_one_line(line)))
+            summarised = event.demo in self.summarised
+            if not summarised:
+                self._add(_Row(_one_line(line), ended=(event.robot, event.demo), t=event.t))
         return verdict
 
     def set_label(self, robot: str, demo: str, index: int, name: str) -> bool:
@@ -165,7 +196,8 @@ class BoundaryLog(RichLog):
     def _boundary_line(self, b: Boundary) -> Text:
         closed = self.labels.get((b.robot, b.demo, b.index))
         after = self.labels.get((b.robot, b.demo, b.index + 1))
-        return boundary_text(b, closed, after)
+        width = self.scrollable_content_region.width or None
+        return boundary_text(b, closed, after, width)
 
     def _summary_line(self, s: DemoSummary) -> Text:
         last = s.segments[-1].index if s.segments else 1

@@ -58,6 +58,13 @@ class DemoPanel(Vertical):
     DemoPanel SelectionList { height: auto; max-height: 6; border: none; padding: 0; }
     DemoPanel #feature-help { height: auto; max-height: 3; color: $text-muted; }
     DemoPanel #demo-toggle { width: 100%; }
+    DemoPanel SelectionList { max-height: 3; }
+    DemoPanel #feature-help { max-height: 1; }
+    DemoPanel:focus-within SelectionList { max-height: 6; }
+    DemoPanel:focus-within #feature-help { max-height: 3; }
+    DemoPanel.waiting #feature-help { max-height: 3; }
+    DemoPanel.recording #feature-help { display: none; }
+    DemoPanel.recording SelectionList { max-height: 2; }
     """
 
     class FeaturesChosen(Message):
@@ -77,6 +84,10 @@ class DemoPanel(Vertical):
         self.specs: dict[str, FeatureSpec] = {}
         self._user_changed = False
         self._settle: Timer | None = None
+
+    def on_mount(self) -> None:
+        """No registry yet: say so (the help line shows while the panel waits)."""
+        self.add_class("waiting")
 
     def compose(self) -> ComposeResult:
         yield FeatureList(id="feature-list", compact=True)
@@ -115,6 +126,8 @@ class DemoPanel(Vertical):
     def watch_recording(self, demo: str | None) -> None:
         button = self.query_one("#demo-toggle", Button)
         listing = self.query_one("#feature-list", SelectionList)
+        # While recording the choice is locked: fold it, the boundary log needs the room.
+        self.set_class(demo is not None, "recording")
         if demo is None:
             button.label = "Start demonstration  t"
             button.variant = "success"
@@ -152,6 +165,7 @@ class DemoPanel(Vertical):
     def _describe(self, index: int | None) -> None:
         help_line = self.query_one("#feature-help", Static)
         names = list(self.specs)
+        self.set_class(not names, "waiting")
         if index is None or not 0 <= index < len(names):
             help_line.update("" if names else "Waiting for the feature service...")
             return
