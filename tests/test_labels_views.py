@@ -125,3 +125,19 @@ def test_map_labels_run_beside_their_number_and_never_over_another_mark() -> Non
     unlabeled = Canvas(frame.width, frame.height, (" ", "floor"))
     paint_boundaries(unlabeled, frame, marks)
     assert "corridor" not in "".join(unlabeled.text())
+
+
+def test_the_help_wraps_at_word_boundaries_beside_its_keys_and_fits_the_width() -> None:
+    from tui.widgets.help import KEY_CELLS, SECTIONS, help_text
+
+    for width in (60, 74, 116):
+        text = help_text(width)
+        assert all(len(line) <= width for line in text.splitlines())
+        flat = " ".join(text.split())
+        for _, entries in SECTIONS:
+            for key, what in entries:
+                assert " ".join(what.split()) in flat  # every phrase whole, words unbroken
+        # A continued description starts in the description column, never under a key.
+        for line in text.splitlines():
+            if line.startswith(" " * (KEY_CELLS + 2)):
+                assert line[KEY_CELLS + 2] != " "

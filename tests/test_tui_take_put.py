@@ -98,7 +98,10 @@ def test_a_close_on_nothing_and_a_bad_name_say_so(console_session: zenoh.Session
         await pilot.press("escape")
         await pilot.press("?")
         help_text = str(app.screen.query_one(Static).render())  # all of it, scrolled or not
-        assert "driven backwards" in help_text and "take it" in help_text
+        words = " ".join(help_text.split())  # wrapped at word boundaries for the width
+        assert "driven backwards" in words and "take it" in words
+        rows = screen_text(app).splitlines()
+        assert len(rows) == 24 and all(len(row) <= 80 for row in rows)
         assert "Boxes" in screen_text(app)
 
     run_console(console_session, script)
