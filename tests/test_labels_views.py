@@ -135,7 +135,7 @@ def test_the_help_wraps_at_word_boundaries_beside_its_keys_and_fits_the_width() 
         assert all(len(line) <= width for line in text.splitlines())
         flat = " ".join(text.split())
         for _, entries in SECTIONS:
-            for key, what in entries:
+            for _key, what in entries:
                 assert " ".join(what.split()) in flat  # every phrase whole, words unbroken
         # A continued description starts in the description column, never under a key.
         for line in text.splitlines():

@@ -212,9 +212,8 @@ def test_scan_and_detections_are_drawn_in_the_world_frame(recorded: Recorded) ->
     assert latest(rec["/r1/detections"], "Points2D:positions") == [
         pytest.approx([4.0, 1.0], abs=1e-6)
     ]
-    assert latest(rec["/r1/detections"], "Points2D:labels") == [
-        "object.blue.1"
-    ]  # the feature's name for the box
+    # One label per box: the box on the map carries its name, the detection on it none.
+    assert latest(rec["/r1/detections"], "Points2D:labels") is None
 
 
 def test_plan_waypoints_gripper_and_summary(recorded: Recorded) -> None:

@@ -3,10 +3,12 @@
 One robot fills the viewport: the map (walls, obstacles, boxes, path, plan, boundary
 squares, scan, detections; world y-up) on the left; on the right the salient features'
 time series, one panel per family and range (``wall.*`` together, ``object.*`` together:
-values, candidate markers and boundary markers; the y axis spans the announced range),
-the gripper, and the text log of demonstration and boundary events.
-Several robots get one tab each. The path shows everything from the start up to the
-time cursor, so scrubbing back replays how it was driven.
+values, candidate markers and boundary markers; the y axis spans the announced range;
+no legend over the data: the title names the members in order), the gripper, and the
+text log of demonstration, boundary and behavior-label events.
+Several robots get one tab each. The path shows everything from the current
+demonstration's start up to the time cursor (each demonstration's path starts clean),
+so scrubbing back replays how it was driven.
 """
 
 from __future__ import annotations
@@ -47,18 +49,33 @@ def _feature_view(
     if spec is not None:
         margin = 0.05 * (spec.high - spec.low)
         axis = rrb.ScalarAxis(range=(spec.low - margin, spec.high + margin))
-    title = names[0] if len(names) == 1 else f"{family}.* ({len(names)})"
+    short = [n.split(".", 1)[1] if n.startswith(family + ".") else n for n in names]
+    title = names[0] if len(names) == 1 else f"{family}.* ({', '.join(short)})"
     if spec is not None and spec.unit:
         title += f" [{spec.unit}]"
     contents = []
     for name in names:
         contents += [paths.feature(name), paths.candidates(name), paths.boundary_marks(name)]
-    return rrb.TimeSeriesView(name=title, origin=paths.root, contents=contents, axis_y=axis)
+    return rrb.TimeSeriesView(
+        name=title,
+        origin=paths.root,
+        contents=contents,
+        axis_y=axis,
+        plot_legend=rrb.PlotLegend(visible=False),  # a legend covered a third of the plot
+    )
 
 
-def robot_layout(robot: str, features: Mapping[str, FeatureSpec | None]) -> rrb.Horizontal:
-    """Map on the left; feature series, gripper and event log on the right."""
+def robot_layout(
+    robot: str, features: Mapping[str, FeatureSpec | None], path_from: float | None = None
+) -> rrb.Horizontal:
+    """Map on the left; feature series, gripper and event log on the right. The path is
+    drawn from ``path_from`` (the current demonstration's start) on, if given."""
     paths = RobotPaths(robot)
+    start = (
+        rrb.TimeRangeBoundary.infinite()
+        if path_from is None
+        else rrb.TimeRangeBoundary.absolute(seconds=path_from)
+    )
     map_view = rrb.Spatial2DView(
         name=f"{robot}: map, path and boundaries",
         origin=paths.root,
@@ -76,7 +93,7 @@ def robot_layout(robot: str, features: Mapping[str, FeatureSpec | None]) -> rrb.
         overrides={
             paths.path: rrb.VisibleTimeRanges(
                 timeline=TIMELINE,
-                start=rrb.TimeRangeBoundary.infinite(),
+                start=start,
                 end=rrb.TimeRangeBoundary.cursor_relative(),
             )
         },
@@ -87,17 +104,28 @@ def robot_layout(robot: str, features: Mapping[str, FeatureSpec | None]) -> rrb.
         origin=paths.root,
         contents=[paths.gripper_open, paths.gripper_raised],
         axis_y=rrb.ScalarAxis(range=(-0.1, 1.1)),
+        plot_legend=rrb.PlotLegend(visible=False),
     )
     events = rrb.TextLogView(
-        name=f"{robot}: events", origin=paths.root, contents=[paths.events, paths.gripper_state]
+        name=f"{robot}: events and behaviors",
+        origin=paths.root,
+        contents=[paths.events, paths.labels, paths.gripper_state],
     )
     right = rrb.Vertical(*series, gripper, events, row_shares=[3.0] * len(series) + [1.5, 3.0])
     return rrb.Horizontal(map_view, right, column_shares=[3.0, 2.0], name=robot)
 
 
-def build_blueprint(robots: Mapping[str, Mapping[str, FeatureSpec | None]]) -> rrb.Blueprint:
-    """The whole layout for ``{robot: {feature: spec}}``; one tab per robot when several."""
-    layouts = [robot_layout(robot, features) for robot, features in sorted(robots.items())]
+def build_blueprint(
+    robots: Mapping[str, Mapping[str, FeatureSpec | None]],
+    path_from: Mapping[str, float] | None = None,
+) -> rrb.Blueprint:
+    """The whole layout for ``{robot: {feature: spec}}``; one tab per robot when several;
+    ``path_from``: each robot's current demonstration's start (its path is drawn from it)."""
+    starts = path_from or {}
+    layouts = [
+        robot_layout(robot, features, starts.get(robot))
+        for robot, features in sorted(robots.items())
+    ]
     if not layouts:
         root: rrb.Container | rrb.View = rrb.TextLogView(name="waiting for a robot")
     elif len(layouts) == 1:

@@ -15,6 +15,7 @@ import rerun as rr
 
 from protocol.bus import Throttle
 from protocol.messages import (
+    BehaviorRenamed,
     Boundary,
     Candidate,
     DemoEnded,
@@ -25,6 +26,7 @@ from protocol.messages import (
     FeatureSpecs,
     RobotState,
     Scan,
+    SegmentLabel,
     WorldMap,
 )
 from services.mirror.blueprint import build_blueprint
@@ -93,6 +95,8 @@ class Mirror:
                 scene.on_demo_ended(message)
             case DemoSummary():
                 scene.on_demo_summary(message)
+            case SegmentLabel() | BehaviorRenamed():
+                scene.on_label(message)
             case _:
                 raise TypeError(f"the mirror cannot draw a {type(message).__name__}")
         if scene.layout_changed or self._layout_due:
@@ -106,7 +110,10 @@ class Mirror:
         for scene in self.scenes.values():
             scene.layout_changed = False
         self.rec.send_blueprint(
-            build_blueprint({r: s.features for r, s in self.scenes.items()}),
+            build_blueprint(
+                {r: s.features for r, s in self.scenes.items()},
+                {r: s.path_from for r, s in self.scenes.items() if s.path_from is not None},
+            ),
             make_active=True,
             make_default=True,
         )

@@ -174,17 +174,17 @@ def detections(seen: Sequence[Detection], pose: Pose2D) -> rr.Points2D:
     return rr.Points2D(
         positions,
         colors=[color_of(d.color) for d in seen],
-        labels=[box_name(d.object_id) for d in seen],
-        radii=0.08,
+        radii=0.08,  # unlabelled: the box it sits on carries the name (one label per box)
     )
 
 
-def boundary_squares(placed: Sequence[tuple[int, float, float]]) -> rr.Boxes2D:
-    """Numbered black hollow squares, one per ``(index, x, y)`` (the paper's Figure 1)."""
+def boundary_squares(placed: Sequence[tuple[int, float, float, str]]) -> rr.Boxes2D:
+    """Numbered black hollow squares, one per ``(index, x, y, behavior)`` (the paper's
+    Figure 1); a square whose closed segment has a behavior label carries it: ``3 carry``."""
     return rr.Boxes2D(
-        centers=[[x, y] for _, x, y in placed],
+        centers=[[x, y] for _, x, y, _ in placed],
         half_sizes=[[BOUNDARY_HALF_SIZE, BOUNDARY_HALF_SIZE]] * len(placed),
-        labels=[str(index) for index, _, _ in placed],
+        labels=[f"{index} {name}" if name else str(index) for index, _, _, name in placed],
         colors=BOUNDARY_COLOR,
         radii=0.025,
         show_labels=True,

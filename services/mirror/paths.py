@@ -111,6 +111,11 @@ class RobotPaths:
         return self._path("events")
 
     @property
+    def labels(self) -> str:
+        """Text log of each segment's behavior, at the time the segment began (issue 19)."""
+        return self._path("labels")
+
+    @property
     def spatial(self) -> tuple[str, ...]:
         """The map view's top entities (each gets the y-up transform, see drawing.y_up)."""
         return (

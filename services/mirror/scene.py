@@ -17,6 +17,7 @@ import rerun as rr
 
 from protocol.boxes import box_name
 from protocol.bus import Throttle
+from protocol.labelbook import LabelBook
 from protocol.messages import (
     MAX_FEATURES,
     Detections,
@@ -98,6 +99,8 @@ class RobotScene(Segmentation):
         self._idle_logged: dict[str, float] = {}
         self._seen_ids: tuple[str, ...] = ()
         self._boxes: dict[str, MapObject] = {}  # where each box stands, as last drawn
+        self.labels = LabelBook()  # each segment's behavior, renamed in place
+        self.path_from: float | None = None  # the current demonstration's start
 
     # --- helpers -----------------------------------------------------------------------------
 

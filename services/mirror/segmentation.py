@@ -17,14 +17,16 @@ from dataclasses import dataclass
 import rerun as rr
 
 from protocol.bus import Throttle
-from protocol.labelbook import LabelBook
+from protocol.labelbook import LabelBook, Shown
 from protocol.messages import (
+    BehaviorRenamed,
     Boundary,
     Candidate,
     DemoEnded,
     DemoStarted,
     DemoSummary,
     FeatureSpec,
+    SegmentLabel,
 )
 from services.mirror.history import PoseHistory, SeriesHistory
 from services.mirror.paths import TIMELINE, RobotPaths
@@ -180,6 +182,9 @@ class Segmentation(SceneState):
         self._announce(list(started.features))
         self._at(started.t)
         self.rec.log(self.paths.boundaries, rr.Clear(recursive=False))
+        # The map draws this demonstration's path only (a blueprint bound, see blueprint.py).
+        if self.path_from is None or started.t > self.path_from:
+            self.path_from, self.layout_changed = started.t, True
         name = f" ({started.name})" if started.name else ""
         self._event(
             started.t,
@@ -225,4 +230,34 @@ class Segmentation(SceneState):
             summary.t_end,
             f"demo {summary.demo} segmented: {len(summary.boundaries)} boundaries, "
             f"{len(summary.segments)} segments: {segments}",
+        )
+
+    # --- skills service ----------------------------------------------------------------------
+
+    def on_label(self, message: SegmentLabel | BehaviorRenamed) -> None:
+        """A segment's behavior, or a rename: drawn where it changed what is shown, once."""
+        self.counts["labels"] += 1
+        shown = self.labels.add(message)
+        for change in shown:
+            self._draw_label(change)
+        if isinstance(message, BehaviorRenamed) and shown:
+            t = max(s.label.t_end for s in shown)
+            was = f" (was {message.old})" if message.old else ""
+            self._event(t, f"behavior {message.behavior} renamed {message.name}{was}")
+
+    def _draw_label(self, shown: Shown) -> None:
+        label = shown.label
+        self._squares.set_label(label.demo, label.index, shown.name)
+        if not shown.first:
+            return  # the timeline keeps the name it had then; the squares show the new one
+        new = ", new behavior" if label.new else ""
+        self._at(label.t_start)
+        self.rec.log(
+            self.paths.labels,
+            rr.TextLog(f"segment {label.index}: {shown.name} [{label.behavior}{new}]"),
+        )
+        self._event(
+            label.t_end,
+            f"segment {label.index} of demo {label.demo} "
+            f"({label.t_start:.1f}-{label.t_end:.1f} s): {shown.name} [{label.behavior}{new}]",
         )

@@ -37,6 +37,7 @@ from protocol.messages import (
     FeatureFrame,
     FeatureSpecs,
     FeatureStream,
+    LabelStream,
     RobotState,
     Scan,
     SegmentStream,
@@ -63,6 +64,7 @@ WITH_HISTORY: dict[str, tuple[Callable[[str], str], Any]] = {
     "candidates": (keys.candidates_key, Candidate),
     "boundaries": (keys.boundaries_key, SegmentStream),
     "demo": (keys.demo_key, DemoEvent),
+    "labels": (keys.labels_key, LabelStream),
 }
 MESSAGE_TYPES = {kind: kind_type for kind, (_, kind_type) in (PLAIN | WITH_HISTORY).items()}
 

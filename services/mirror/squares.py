@@ -49,6 +49,8 @@ class BoundarySquares:
         self.robot = robot
         self._warn = Throttle(log)
         self._demos: dict[str, dict[int, _Square]] = {}
+        #: (demo, index) -> the behavior of the segment the boundary closed, shown beside it.
+        self._labels: dict[tuple[str, int], str] = {}
         self._unsettled = 0  # squares waiting for a pose: place() returns at once when 0
 
     def count(self, demo: str) -> int:
@@ -92,6 +94,19 @@ class BoundarySquares:
             self._draw(squares, since=old.boundary.t)  # take the old square away
         return True
 
+    def set_label(self, demo: str, index: int, name: str) -> None:
+        """Name the segment boundary ``index`` of ``demo`` closed; its square is drawn
+        again with the name (from its time on) if it is placed."""
+        if self._labels.get((demo, index)) == name:
+            return
+        if len(self._labels) >= MAX_DEMOS * MAX_SQUARES:
+            del self._labels[next(iter(self._labels))]
+        self._labels[(demo, index)] = name
+        squares = self._demos.get(demo, {})
+        square = squares.get(index)
+        if square is not None and square.xy is not None:
+            self._draw(squares, since=square.boundary.t)
+
     def place(self, poses: PoseHistory, *, final: bool) -> None:
         """Place the squares whose time ``poses`` now cover; redraw each affected demo.
 
@@ -133,9 +148,16 @@ class BoundarySquares:
     def _draw(self, squares: dict[int, _Square], *, since: float) -> None:
         """From ``since`` on, at each placed boundary's time, the squares up to that time."""
         placed = sorted(
-            (s.boundary.t, s.boundary.index, s.xy) for s in squares.values() if s.xy is not None
+            (
+                s.boundary.t,
+                s.boundary.index,
+                s.xy,
+                self._labels.get((s.boundary.demo, s.boundary.index), ""),
+            )
+            for s in squares.values()
+            if s.xy is not None
         )
-        for t in sorted({since} | {tb for tb, _, _ in placed if tb >= since}):
-            drawn = [(index, xy[0], xy[1]) for tb, index, xy in placed if tb <= t]
+        for t in sorted({since} | {tb for tb, _, _, _ in placed if tb >= since}):
+            drawn = [(index, xy[0], xy[1], name) for tb, index, xy, name in placed if tb <= t]
             self.rec.set_time(TIMELINE, duration=t)
             self.rec.log(self.entity, drawing.boundary_squares(drawn))
