@@ -184,10 +184,12 @@ class Performer:
         try:
             result = drive(self.session, task, self.robot, demo_name, stop, **extra)
         except (ApprenticeError, zenoh.ZError) as exc:
-            log.warning("performance of %s failed: %s", name, exc)
-            self._publish(PerformanceStatus(phase="failed", reason=str(exc)[:2048], **head))
+            # Stopped by the teacher, the robot may stop answering mid-step: still a stop.
+            phase: PerformPhase = "stopped" if stop.is_set() else "failed"
+            log.warning("performance of %s %s: %s", name, phase, exc)
+            self._publish(PerformanceStatus(phase=phase, reason=str(exc)[:2048], **head))
             return
-        phase: PerformPhase = "stopped" if stop.is_set() else "failed" if result.failure else "done"
+        phase = "stopped" if stop.is_set() else "failed" if result.failure else "done"
         log.info("performance of %s %s: %d/%d steps", name, phase, result.steps_done, steps)
         self._publish(
             PerformanceStatus(

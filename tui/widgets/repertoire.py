@@ -39,8 +39,8 @@ def behavior_line(behavior: str, name: str, segments: int, proposed: str) -> Tex
     line = Text(f"{behavior:<4}", style="dim")
     line.append(f" {name}", style="bold green")
     line.append(f"  {segments} seg{'' if segments == 1 else 's'}")
-    if proposed and proposed != name:
-        line.append(f" (was {proposed})", style="dim")
+    if proposed and not name.startswith(proposed):  # the teacher's name, not a numbered twin
+        line.append(f" (proposed {proposed})", style="dim")
     return line
 
 
@@ -91,6 +91,13 @@ class RepertoireScreen(ModalScreen[Picked | None]):
             yield Static(help_text, id="repertoire-help", markup=False)
             yield OptionList(*options, id="repertoire-list")
             yield Input(placeholder="new name", restrict=r"[a-z0-9_.-]*", id="rename")
+
+    def on_mount(self) -> None:
+        """Start on the first entry, so Enter and the arrows work at once."""
+        listing = self.query_one(OptionList)
+        if listing.option_count:
+            listing.highlighted = 0
+        listing.focus()
 
     def on_option_list_option_selected(self, event: OptionList.OptionSelected) -> None:
         """A task is performed at once; a behavior opens the name field."""
