@@ -150,6 +150,26 @@ def watch_names(lines: list[str], demo: str) -> dict[int, str]:
     return names
 
 
+async def teach_route(pilot: Any, app: ApprenticeConsole) -> str:
+    """Teach :data:`ROUTE` by keys (``t``, ``g x y`` per waypoint, ``t``) and wait for the
+    demonstration's summary in the log; returns the demonstration's id."""
+    await pilot.press("t")
+    demo: str = await until(pilot, lambda: app.recording, "the demonstration to start")
+    for where in ROUTE:
+        await pilot.press("g", *where, "enter")
+    map_view = app.query_one(MapView)
+
+    def driven() -> bool:
+        s = map_view.state
+        return s is not None and s.pose.y > 5.8 and s.nav == "idle" and not s.tasks_pending
+
+    await until(pilot, driven, "the drive", timeout=90)
+    await pilot.press("t")
+    log = app.query_one(BoundaryLog)
+    await until(pilot, lambda: demo in log.summarised, "the summary", timeout=30)
+    return demo
+
+
 def test_every_segment_is_labeled_in_the_console_and_in_watch_and_a_rename_reaches_both(
     stack: tuple[zenoh.Session, Path, Watch],
 ) -> None:
@@ -160,20 +180,8 @@ def test_every_segment_is_labeled_in_the_console_and_in_watch_and_a_rename_reach
         await ready(pilot, app)
         await until(pilot, lambda: "skills" in app.services, "the skills service")
         assert "skills●" in screen_text(app).splitlines()[0]
-        await pilot.press("t")
-        demo = await until(pilot, lambda: app.recording, "the demonstration to start")
-        for where in ROUTE:
-            await pilot.press("g", *where, "enter")
-        map_view = app.query_one(MapView)
-
-        def driven() -> bool:
-            s = map_view.state
-            return s is not None and s.pose.y > 5.8 and s.nav == "idle" and not s.tasks_pending
-
-        await until(pilot, driven, "the drive", timeout=90)
-        await pilot.press("t")
+        demo = await teach_route(pilot, app)
         log = app.query_one(BoundaryLog)
-        await until(pilot, lambda: demo in log.summarised, "the summary", timeout=30)
         truth = await until(pilot, lambda: stored_names(store, demo), "the repertoire file")
         segments = sorted(truth)
         assert segments == list(range(1, len(segments) + 1)) and len(segments) >= 2

@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import zenoh
-from test_loop_labels import ROUTE, Watch, stack  # noqa: F401  (stack: the fixture)
+from test_loop_labels import Watch, stack, teach_route  # noqa: F401  (stack: the fixture)
 from test_tui_app import message
 from test_tui_services import ready, run_console, until
 from textual.widgets import OptionList
@@ -24,7 +24,6 @@ from services.skills.performing import TASKS
 from services.skills.repertoire import Repertoire
 from services.skills.task import build_task, save_task
 from tui.app import ApprenticeConsole
-from tui.widgets.boundaries import BoundaryLog
 from tui.widgets.repertoire import RepertoireScreen
 from tui.widgets.status import StatusBar
 
@@ -37,19 +36,7 @@ def test_a_saved_task_is_performed_from_the_console_with_its_progress_and_stoppe
     async def script(pilot: Any, app: ApprenticeConsole) -> None:
         map_view = await ready(pilot, app)
         await until(pilot, lambda: "skills" in app.services, "the skills service")
-        await pilot.press("t")
-        demo = await until(pilot, lambda: app.recording, "the demonstration to start")
-        for where in ROUTE:
-            await pilot.press("g", *where, "enter")
-
-        def driven() -> bool:
-            s = map_view.state
-            return s is not None and s.pose.y > 5.8 and s.nav == "idle" and not s.tasks_pending
-
-        await until(pilot, driven, "the drive", timeout=90)
-        await pilot.press("t")
-        log = app.query_one(BoundaryLog)
-        await until(pilot, lambda: demo in log.summarised, "the summary", timeout=30)
+        await teach_route(pilot, app)
         repertoire = await until(
             pilot,
             lambda: (r := Repertoire.load(store / "repertoire.json")).data.demos and r,
