@@ -19,6 +19,7 @@ from protocol.boxes import box_name
 from protocol.bus import Throttle
 from protocol.labelbook import LabelBook
 from protocol.messages import (
+    GRASP_OFFSET,
     MAX_FEATURES,
     Detections,
     FeatureFrame,
@@ -41,7 +42,6 @@ from services.mirror.segmentation import (
     _SeriesMark,
 )
 from services.mirror.squares import BoundarySquares
-from sim.robot import GRASP_OFFSET
 
 log = logging.getLogger("apprentice.mirror")
 
