@@ -6,6 +6,14 @@ which is labeled (:meth:`Repertoire.assign`) once the track covers it; the summa
 closes the last one. When the demonstration is complete its track is written to the
 store, the demonstration is added to the repertoire (which re-clusters), and the file is
 saved. A labeler serves one robot; the service holds one per robot id.
+
+Never from nothing: a segment the track does not cover (:func:`coverage.check_cover`)
+gets no label, and a demonstration it does not cover is refused, with the reason
+logged and written to ``refused/<id>.json`` in the store, instead of being learned.
+Each demonstration is known by its *source* (the id of the segmenter session that
+published its boundaries, from the samples' timestamps) and its id; one the store
+already holds (learned, labeled as a performance, or refused) is skipped, so a
+restarted service replaying the segmenter's history publishes no label twice.
 """
 
 from __future__ import annotations
@@ -23,6 +31,7 @@ from protocol.messages import (
     DemoSummary,
     SegmentLabel,
 )
+from services.skills.coverage import check_cover, read_refusals, write_refusal
 from services.skills.recorder import ContextRecorder
 from services.skills.repertoire import DemoRecord, Repertoire, SegmentRecord
 from services.skills.signature import signature
@@ -56,6 +65,9 @@ class _Open:
     labels: dict[int, SegmentLabel] = field(default_factory=dict)
     summary: DemoSummary | None = None
     summary_since: float = 0.0
+    source: str = ""
+    #: Wall clock (Unix seconds) at the demonstration's start, when known.
+    wall_start: float | None = None
 
 
 class Labeler:
@@ -76,22 +88,24 @@ class Labeler:
         self.store = store
         self.recorder = ContextRecorder(rate=rate)
         self.open: dict[str, _Open] = {}
-        self.done: set[str] = set()
+        self.done: set[tuple[str, str]] = _known(robot, repertoire, store)
         self.learned: list[DemoRecord] = []
+        self.refused: list[str] = []
 
     # --- inputs ----------------------------------------------------------------------------
 
-    def on_started(self, event: DemoStarted) -> None:
-        """A demonstration began: follow it."""
-        if event.demo in self.open or event.demo in self.done:
+    def on_started(self, event: DemoStarted, wall: float | None = None) -> None:
+        """A demonstration began (at Unix time ``wall``, when known): follow it."""
+        if event.demo in self.open:
             return
         self.open[event.demo] = _Open(
             event.demo, event.t, [f.name for f in event.features], event.name, event.t
         )
+        self.open[event.demo].wall_start = wall
 
-    def on_boundary(self, boundary: Boundary, now: float) -> None:
+    def on_boundary(self, boundary: Boundary, now: float, source: str = "") -> None:
         """A boundary closes the segment since the previous one (labeled once covered)."""
-        demo = self._demo(boundary.demo, boundary.t)
+        demo = self._demo(boundary.demo, boundary.t, source)
         if demo is None or boundary.index < demo.next_index:
             return  # a repeat (history replay), or a demonstration already learned
         demo.pending.append(_Pending(boundary.index, demo.last_t, boundary.t, now))
@@ -100,11 +114,15 @@ class Labeler:
     def on_ended(self, event: DemoEnded) -> None:
         """The feature service ended a demonstration (the summary still has to come)."""
 
-    def on_summary(self, summary: DemoSummary, now: float) -> None:
-        """The segmenter's account: its segments are authoritative for learning."""
-        demo = self._demo(summary.demo, summary.t_start)
+    def on_summary(
+        self, summary: DemoSummary, now: float, source: str = "", wall: float | None = None
+    ) -> None:
+        """The segmenter's account (sent at Unix time ``wall``): authoritative for learning."""
+        demo = self._demo(summary.demo, summary.t_start, source)
         if demo is None:
             return
+        if demo.wall_start is None and wall is not None:  # its start was not heard
+            demo.wall_start = wall - (summary.t_end - summary.t_start)
         # The summary can overtake the last boundaries (Zenoh orders per key only): label
         # every segment no boundary has closed yet from the summary itself.
         for segment in summary.segments:
@@ -122,7 +140,9 @@ class Labeler:
             for p in demo.pending:
                 covered = latest is not None and latest >= p.t_end - 1e-6
                 if covered or now - p.since >= COVER_WAIT:
-                    out.append(self._label(demo, p))
+                    label = self._label(demo, p)
+                    if label is not None:
+                        out.append(label)
                 else:
                     keep.append(p)
             demo.pending = keep
@@ -132,16 +152,23 @@ class Labeler:
 
     # --- work --------------------------------------------------------------------------------
 
-    def _demo(self, demo_id: str, t: float) -> _Open | None:
-        if demo_id in self.done:
+    def _demo(self, demo_id: str, t: float, source: str) -> _Open | None:
+        if (source, demo_id) in self.done:
+            self.open.pop(demo_id, None)  # the store has it: a replay of the history
             return None
         found = self.open.get(demo_id)
         if found is None:  # started before we came: follow it from what we have
             found = self.open[demo_id] = _Open(demo_id, t, [], "", t)
+        found.source = found.source or source
         return found
 
-    def _label(self, demo: _Open, p: _Pending) -> SegmentLabel:
-        sig = signature(self.recorder.between(p.t_start, p.t_end))
+    def _label(self, demo: _Open, p: _Pending) -> SegmentLabel | None:
+        samples = self.recorder.between(p.t_start, p.t_end)
+        gap = check_cover(samples, p.t_start, p.t_end, self.recorder.rate)
+        if gap is not None:
+            log.warning("%s: %s segment %d not labeled: %s", self.robot, demo.demo, p.index, gap)
+            return None
+        sig = signature(samples)
         where = self.repertoire.assign(sig)
         label = SegmentLabel(
             robot=self.robot,
@@ -173,11 +200,15 @@ class Labeler:
         summary = demo.summary
         assert summary is not None
         del self.open[demo.demo]
-        self.done.add(demo.demo)
+        self.done.add((demo.source, demo.demo))
         folder = "tracks" if self.learn else "performances"
         wanted = f"{self.robot}-{demo.name or demo.demo}"
         record_id = self.repertoire.unique_demo_id(wanted) if self.learn else wanted
         samples = self.recorder.between(summary.t_start, summary.t_end)
+        gap = check_cover(samples, summary.t_start, summary.t_end, self.recorder.rate)
+        if gap is not None:
+            self._refuse(demo, record_id, gap, len(samples))
+            return
         closing = {
             b.index: sorted({f"{c.feature}:{c.kind}" for c in b.candidates})
             for b in summary.boundaries
@@ -202,23 +233,16 @@ class Labeler:
             specs=self.recorder.specs,
             salient=demo.salient,
             name=demo.name,
+            wall_start=demo.wall_start,
+            sim_start=summary.t_start,
         )
         write_track(self.store / track_rel, header, samples)
         record = DemoRecord(
             record_id, self.robot, demo.demo, world, segments, demo.name, demo.salient, track_rel
         )
+        record.source = demo.source
         if not self.learn:
-            for seg in record.segments:
-                label = demo.labels.get(seg.index)
-                if label is not None:
-                    seg.behavior, seg.name = label.behavior, label.name
-                else:
-                    where = self.repertoire.assign(seg.signature)
-                    seg.behavior, seg.name = where.behavior, where.name
-            path = self.store / folder / f"{record_id}.json"
-            path.write_bytes(msgspec.json.format(msgspec.json.encode(record), indent=2))
-            self.learned.append(record)
-            log.info("%s: performance %s labeled (%s)", self.robot, record_id, path)
+            self._keep_performance(demo, record, folder)
             return
         self.repertoire.add_demo(record)
         path = self.repertoire.save()
@@ -232,3 +256,54 @@ class Labeler:
             len(self.repertoire.behaviors),
             path,
         )
+
+    def _refuse(self, demo: _Open, record_id: str, gap: str, samples: int) -> None:
+        summary = demo.summary
+        assert summary is not None
+        reason = (
+            f"{gap}: the context track does not cover the demonstration "
+            f"({summary.t_start:.1f}-{summary.t_end:.1f} s, {len(summary.segments)} segments, "
+            f"{samples} samples), so it is not learned; was the skills service running "
+            "(and hearing the robot) for all of it?"
+        )
+        path = write_refusal(
+            self.store / "refused",
+            record_id,
+            reason,
+            robot=self.robot,
+            demo=demo.demo,
+            source=demo.source,
+            t_start=summary.t_start,
+            t_end=summary.t_end,
+        )
+        self.refused.append(record_id)
+        log.warning("%s: refused %s: %s (%s)", self.robot, demo.demo, reason, path)
+
+    def _keep_performance(self, demo: _Open, record: DemoRecord, folder: str) -> None:
+        for seg in record.segments:
+            label = demo.labels.get(seg.index)
+            if label is not None:
+                seg.behavior, seg.name = label.behavior, label.name
+            else:
+                where = self.repertoire.assign(seg.signature)
+                seg.behavior, seg.name = where.behavior, where.name
+        path = self.store / folder / f"{record.id}.json"
+        path.write_bytes(msgspec.json.format(msgspec.json.encode(record), indent=2))
+        self.learned.append(record)
+        log.info("%s: performance %s labeled (%s)", self.robot, record.id, path)
+
+
+def _known(robot: str, repertoire: Repertoire, store: Path) -> set[tuple[str, str]]:
+    """``(source, demo)`` of every demonstration of ``robot`` the store already holds."""
+    known = {(d.source, d.demo) for d in repertoire.data.demos if d.robot == robot and d.source}
+    for body in read_refusals(store / "refused"):
+        if body.get("robot") == robot and body.get("source"):
+            known.add((str(body["source"]), str(body.get("demo"))))
+    for path in sorted((store / "performances").glob("*.json")):
+        try:
+            record = msgspec.json.decode(path.read_bytes(), type=DemoRecord)
+        except (OSError, msgspec.DecodeError, msgspec.ValidationError):
+            continue
+        if record.robot == robot and record.source:
+            known.add((record.source, record.demo))
+    return known

@@ -59,6 +59,8 @@ class DemoRecord(msgspec.Struct):
     name: str = ""
     salient: list[str] = []
     track: str = ""
+    #: Who published its boundaries (the segmenter session's id); "" when not known.
+    source: str = ""
 
 
 class Behavior(msgspec.Struct):

@@ -11,8 +11,9 @@ subscribers with history, so a late start still follows the demonstration). Out:
   (:class:`RenameBehavior` -> :class:`CommandReply`, refused with the reason);
 - a liveliness token ``alive_key(robot, "skills")``.
 
-Callbacks only queue raw samples; the thread calling :func:`run` decodes and
-processes them. A malformed payload is logged (throttled) and dropped.
+Callbacks only queue raw samples (with their timestamp: the publishing session's id
+and wall clock); the thread calling :func:`run` decodes and processes them. A malformed
+payload is logged (throttled) and dropped.
 """
 
 from __future__ import annotations
@@ -99,7 +100,9 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
     declared: list[Any] = []
 
     def put(kind: str) -> Any:
-        return lambda sample: inbox.put((kind, (str(sample.key_expr), sample.payload.to_bytes())))
+        return lambda sample: inbox.put(
+            (kind, (str(sample.key_expr), sample.payload.to_bytes(), *_stamp(sample)))
+        )
 
     try:
         labels = zext.declare_advanced_publisher(
@@ -168,7 +171,7 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
     if kind == "map":
         labeler.recorder.set_map(item)
     elif kind == "robot":
-        key, payload = item
+        key, payload = item[0], item[1]
         chunk = key.rsplit("/", 1)[-1]
         message_type = _ROBOT_TYPES.get(chunk)
         if message_type is None:
@@ -181,19 +184,21 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
         else:
             labeler.recorder.on_detections(message, now)
     elif kind == "boundary":  # boundaries, then the summary, in band (wire @v2)
-        message = decode(item[1], SegmentStream)
+        _, payload, source, wall = item
+        message = decode(payload, SegmentStream)
         if isinstance(message, Boundary):
-            labeler.on_boundary(message, now)
+            labeler.on_boundary(message, now, source)
         else:
-            labeler.on_summary(message, now)
+            labeler.on_summary(message, now, source, wall)
     elif kind == "demo":
-        event = decode(item[1], DemoEvent)
+        _, payload, source, wall = item
+        event = decode(payload, DemoEvent)
         if isinstance(event, DemoStarted):
-            labeler.on_started(event)
+            labeler.on_started(event, wall)
         elif isinstance(event, DemoEnded):
             labeler.on_ended(event)
         elif isinstance(event, DemoSummary):
-            labeler.on_summary(event, now)
+            labeler.on_summary(event, now, source, wall)
     elif kind == "rename":
         _rename(labeler, item)
     elif kind == "repertoire":
@@ -205,6 +210,17 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
                 path=str(config.repertoire_path),
             )
             item.reply(item.key_expr, encode(view), encoding=JSON)
+
+
+def _stamp(sample: zenoh.Sample) -> tuple[str, float | None]:
+    """``(id of the publishing session, its wall clock in Unix seconds)``; ``("", None)``."""
+    stamp = sample.timestamp
+    if stamp is None:
+        return "", None
+    try:
+        return str(stamp.get_id()), stamp.get_time().timestamp()
+    except (AttributeError, ValueError, OverflowError):
+        return str(stamp.get_id()), None
 
 
 def _rename(labeler: Labeler, query: zenoh.Query) -> None:

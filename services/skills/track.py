@@ -35,6 +35,9 @@ class TrackHeader(msgspec.Struct, tag="skills-track", tag_field="type"):
     salient: list[str] = []
     name: str = ""
     format: str = TRACK_FORMAT
+    #: Wall clock (Unix seconds) at sim time ``sim_start``, the demonstration's start.
+    wall_start: float | None = None
+    sim_start: float | None = None
 
 
 class TrackSample(msgspec.Struct, tag="sample", tag_field="type", array_like=False):
