@@ -298,3 +298,16 @@ def velocity_cmd_key(robot: str) -> str:
 def parse_velocity_cmd_key(key: str) -> str:
     """Robot id of a :func:`velocity_cmd_key`."""
     return _parse(key, "cmd", "velocity")
+
+
+# --- box moved by contact (issue 19) --------------------------------------------------------
+
+
+def box_moved_key(robot: str) -> str:
+    """A box the robot does not hold moved by contact (:class:`BoxMoved`, robot service)."""
+    return _build(robot, "box-moved")
+
+
+def parse_box_moved_key(key: str) -> str:
+    """Robot id of a :func:`box_moved_key`."""
+    return _parse(key, "box-moved")

@@ -95,7 +95,7 @@ _ROBOT_COMMANDS = tuple(c for c in keys.COMMANDS if c not in FEATURE_COMMANDS)
 #: The identities of the bus, by Zenoh user name.
 IDENTITIES: dict[str, Identity] = {
     "robot": Identity(
-        publishes=(_key("state"), _key("scan"), _key("detections")),
+        publishes=(_key("state"), _key("scan"), _key("detections"), _key("box-moved")),
         serves=(*_commands(*_ROBOT_COMMANDS), _key("map")),
         tokens=("robot",),
     ),

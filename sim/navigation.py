@@ -3,7 +3,8 @@
 Consecutive waypoints are driven as one route (planned segment by segment, followed
 without stopping at the intermediate ones); the robot stops at the last waypoint before
 a queued gripper action, runs the action, then drives on. Every waypoint is planned and
-checked when it is queued, so a refused command changes nothing.
+checked when it is queued, so a refused command changes nothing. Given the boxes it must
+keep clear of, a leg that would push one is re-planned around it (:mod:`sim.box_guard`).
 """
 
 from __future__ import annotations
@@ -13,14 +14,16 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from sim import box_guard
 from sim.errors import CommandRejected
 from sim.follower import PurePursuit, Route, wrap
 from sim.gripper import Gripper
 from sim.planner import GridPlanner
-from sim.types import JobProgress
+from sim.types import Box, JobProgress
 
 XY = tuple[float, float]
 Pose = tuple[float, float, float]
+Boxes = Sequence[Box]
 
 #: A waypoint in the middle of a route counts as reached this close to it, metres.
 PASS_RADIUS = 0.35
@@ -64,6 +67,8 @@ class WaypointTask:
     reverse: bool | None = None
     job: Job | None = None
     phase: str = "driving"
+    #: Planned around boxes: driven as planned (not re-planned box-blind at its start).
+    detour: bool = False
 
 
 @dataclass
@@ -125,15 +130,18 @@ class Navigator:
 
     # --- commands --------------------------------------------------------------------
 
-    def append(self, points: Sequence[XY], pose: Pose, *, heading: float | None = None) -> None:
+    def append(
+        self, points: Sequence[XY], pose: Pose, *, heading: float | None = None, boxes: Boxes = ()
+    ) -> None:
         """Queue ``points`` after everything queued; refuse them all if one cannot be reached.
 
-        ``heading``: turn on the spot to face it at the last point (radians).
+        ``heading``: turn on the spot to face it at the last point (radians). ``boxes``:
+        keep clear of these (no waypoint on one, legs re-planned around them).
         """
         start = next(
             (t.goal for t in reversed(self.queue) if isinstance(t, WaypointTask)), pose[:2]
         )
-        tasks = self._plan(points, start)
+        tasks = self._plan(points, start, boxes)
         extend_route = self.route is not None and self._route_tasks == len(self.queue)
         self.queue.extend(tasks)
         if extend_route and self.route is not None:
@@ -143,9 +151,11 @@ class Navigator:
         if heading is not None:
             self.queue.append(HeadingTask(_finite_heading(heading)))
 
-    def replace(self, points: Sequence[XY], pose: Pose, *, heading: float | None = None) -> None:
+    def replace(
+        self, points: Sequence[XY], pose: Pose, *, heading: float | None = None, boxes: Boxes = ()
+    ) -> None:
         """Drop the queue and drive to ``points`` instead (refused as a whole, as append)."""
-        tasks = self._plan(points, pose[:2])
+        tasks = self._plan(points, pose[:2], boxes)
         theta = None if heading is None else _finite_heading(heading)
         self.clear()
         self.queue.extend(tasks)
@@ -181,7 +191,7 @@ class Navigator:
         self.route = None
         self._route_tasks = 0
 
-    def _plan(self, points: Sequence[XY], start: XY) -> list[WaypointTask]:
+    def _plan(self, points: Sequence[XY], start: XY, boxes: Boxes = ()) -> list[WaypointTask]:
         """Plan each point from the one before; the label numbers points within the command."""
         tasks = []
         for i, goal in enumerate(points):
@@ -190,7 +200,10 @@ class Navigator:
                 if not math.isfinite(value):
                     raise CommandRejected(f"{label} has a coordinate that is not a finite number")
             path = self.planner.plan(start, goal, label=label)
-            tasks.append(WaypointTask(goal, path))
+            detour = False
+            if boxes:
+                path, detour = box_guard.guard_leg(path, boxes, label, self.planner)
+            tasks.append(WaypointTask(goal, path, detour=detour))
             start = goal
         return tasks
 
@@ -339,6 +352,8 @@ class Navigator:
             tasks.append(task)
         here = pose[:2]
         try:  # re-plan the first leg from the actual pose (the robot stops a little off)
+            if tasks[0].detour:
+                raise CommandRejected("planned around boxes: keep that path")
             first = self.planner.plan(here, tasks[0].goal)
         except CommandRejected:
             first = [here, *tasks[0].path[1:]]

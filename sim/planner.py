@@ -44,6 +44,8 @@ class GridPlanner:
         resolution: float = 0.05,
     ) -> None:
         self.inflation = radius + margin
+        self.radius, self.margin = radius, margin
+        self.walls, self.obstacles = tuple(walls), tuple(obstacles)
         self.resolution = resolution
         self.bounds = bounds
         self.clearance = Clearance(walls, obstacles)

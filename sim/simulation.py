@@ -20,6 +20,7 @@ import mujoco
 import numpy as np
 import numpy.typing as npt
 
+from sim.box_guard import loose_boxes
 from sim.errors import CommandRejected, SimError
 from sim.follower import Limits, PurePursuit
 from sim.gripper import Gripper
@@ -260,10 +261,16 @@ class Simulation:
                     f"waypoints {command.action} needs at least one point "
                     "(use action 'clear' to drop the queue)"
                 )
-            elif command.action == "append":
-                nav.append(points, pose, heading=command.heading)
-            else:
-                nav.replace(points, pose, heading=command.heading)
+            else:  # keep clear of the boxes it does not hold (sim.box_guard)
+                append = command.action == "append"
+                later = append and any(
+                    isinstance(t, GripperTask) or getattr(t, "job", None) for t in nav.queue
+                )
+                boxes = loose_boxes(self.boxes(), self.gripper.holding, later=later)
+                if append:
+                    nav.append(points, pose, heading=command.heading, boxes=boxes)
+                else:
+                    nav.replace(points, pose, heading=command.heading, boxes=boxes)
         elif isinstance(command, Grip):
             self._gripper(command)
         elif isinstance(command, Wait):

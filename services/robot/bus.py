@@ -38,6 +38,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
+from sim.contact import ContactWatch
 
 log = logging.getLogger("apprentice.robot")
 
@@ -123,6 +124,8 @@ class Bus:
         self.state = publisher(keys.state_key(robot))
         self.detections = publisher(keys.detections_key(robot))
         self.scan = publisher(keys.scan_key(robot))
+        self.box_moved = publisher(keys.box_moved_key(robot))
+        self.contacts = ContactWatch()  # boxes moved by contact (services/robot/contact.py)
         for name, kind in COMMAND_TYPES.items():
             key = keys.cmd_key(robot, name)
             self._declared.append(session.declare_queryable(key, self._on_command(key, kind)))

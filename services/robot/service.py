@@ -28,7 +28,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
-from services.robot import tasks, translate, velocity
+from services.robot import contact, tasks, translate, velocity
 from services.robot.bus import Bus, Request, reply
 from services.robot.config import RobotConfig
 from sim.simulation import CONTROL_PERIOD, Simulation
@@ -172,6 +172,8 @@ def _publish_tick(sim: Simulation, bus: Bus, robot: str) -> None:
         bus.publish(bus.detections, detections)
         bus.publish(bus.scan, scan)
         bus.last_tick = [(bus.state, state), (bus.detections, detections), (bus.scan, scan)]
+        for moved in contact.pushes(sim, bus.contacts, robot):
+            bus.publish(bus.box_moved, moved)
 
 
 def _answer(sim: Simulation, bus: Bus, robot: str, budget: float = ANSWER_BUDGET) -> bool:
