@@ -16,13 +16,15 @@ from services.robot.contact import pushes
 from services.robot.tasks import take
 from sim.contact import ContactWatch
 from sim.errors import CommandRejected
+from sim.navigation import WaypointTask
 from sim.simulation import CONTROL_PERIOD, Simulation
 from sim.types import Point, Waypoints
 from sim.worlds import load
+from sim.worlds.base import World
 
 
 @pytest.fixture(scope="module")
-def world():  # type: ignore[no-untyped-def]
+def world() -> World:
     return load("pick-and-place")  # red-1 at (2.0, 2.4); the robot starts at (5.2, 4.0)
 
 
@@ -31,7 +33,7 @@ def _box(sim: Simulation, name: str) -> tuple[float, float]:
     return x, y
 
 
-def test_a_waypoint_on_a_box_is_refused_naming_the_box(world) -> None:  # type: ignore[no-untyped-def]
+def test_a_waypoint_on_a_box_is_refused_naming_the_box(world: World) -> None:
     sim = Simulation(world, seed=0)
     with pytest.raises(CommandRejected, match=r"waypoint 1 \(2\.05, 2\.40\) is on object\.red\.1"):
         sim.command(Waypoints("append", (Point(2.05, 2.4),)))
@@ -41,11 +43,12 @@ def test_a_waypoint_on_a_box_is_refused_naming_the_box(world) -> None:  # type: 
     assert sim.navigator.pending_waypoints == 2
 
 
-def test_a_route_through_a_box_is_planned_around_it(world) -> None:  # type: ignore[no-untyped-def]
+def test_a_route_through_a_box_is_planned_around_it(world: World) -> None:
     sim = Simulation(world, seed=0)
     before = _box(sim, "red-1")
     sim.command(Waypoints("append", (Point(3.2, 2.4), Point(0.9, 2.4))))
-    assert sim.navigator.queue[1].detour  # the straight leg would run over red-1
+    leg = sim.navigator.queue[1]
+    assert isinstance(leg, WaypointTask) and leg.detour  # straight, it would run over red-1
     watch = ContactWatch()
     reports = []
     for _ in range(int(120 / CONTROL_PERIOD)):
@@ -61,7 +64,7 @@ def test_a_route_through_a_box_is_planned_around_it(world) -> None:  # type: ign
     assert reports == []
 
 
-def test_dragging_a_box_by_contact_is_reported_and_a_take_is_not(world) -> None:  # type: ignore[no-untyped-def]
+def test_dragging_a_box_by_contact_is_reported_and_a_take_is_not(world: World) -> None:
     sim = Simulation(world, seed=0)
     watch = ContactWatch()
     sim.command(Waypoints("append", (Point(2.9, 2.4),), heading=math.pi))

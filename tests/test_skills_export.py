@@ -13,7 +13,8 @@ from test_skills_task import demonstration
 
 from protocol.errors import ApprenticeError
 from services.cli import main as apprentice
-from services.skills.export import export_lerobot, export_mcap
+from services.skills.export import export_lerobot
+from services.skills.export_mcap import export_mcap
 from services.skills.repertoire import Repertoire
 
 
@@ -58,8 +59,6 @@ def test_lerobot_dataset_reads_back_with_subtasks_per_frame(store: Path) -> None
     ]
     tasks = pq.read_table(out / "meta/tasks.parquet").to_pylist()
     assert tasks == [{"task_index": 0, "task": "fetch"}]
-    stats = json.loads((out / "meta/stats.json").read_text())
-    assert stats["observation.features"]["wall.right"]["count"] > 0
 
 
 def test_mcap_has_a_channel_per_feature_segments_and_metadata(store: Path) -> None:

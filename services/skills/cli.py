@@ -231,7 +231,8 @@ def _task(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from services.skills.export import export_lerobot, export_mcap
+    from services.skills.export import export_lerobot
+    from services.skills.export_mcap import export_mcap
     from services.skills.repertoire import Repertoire
 
     if args.lerobot is None and args.mcap is None:
