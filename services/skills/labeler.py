@@ -10,8 +10,8 @@ saved. A labeler serves one robot; the service holds one per robot id.
 Never from nothing: a segment the track does not cover (:func:`coverage.check_cover`)
 gets no label, and a demonstration it does not cover is refused, with the reason
 logged and written to ``refused/<id>.json`` in the store, instead of being learned.
-Each demonstration is known by its *source* (the id of the segmenter session that
-published its boundaries, from the samples' timestamps) and its id; one the store
+Each demonstration is known by its *source* (the id of the segmenter publisher that
+published its boundaries, from the samples' source info) and its id; one the store
 already holds (learned, labeled as a performance, or refused) is skipped, so a
 restarted service replaying the segmenter's history publishes no label twice.
 """
@@ -91,6 +91,7 @@ class Labeler:
         self.done: set[tuple[str, str]] = _known(robot, repertoire, store)
         self.learned: list[DemoRecord] = []
         self.refused: list[str] = []
+        self._told: set[tuple[str, str]] = set()
 
     # --- inputs ----------------------------------------------------------------------------
 
@@ -154,7 +155,9 @@ class Labeler:
 
     def _demo(self, demo_id: str, t: float, source: str) -> _Open | None:
         if (source, demo_id) in self.done:
-            self.open.pop(demo_id, None)  # the store has it: a replay of the history
+            if self.open.pop(demo_id, None) is not None or (source, demo_id) not in self._told:
+                self._told.add((source, demo_id))  # a replay of the history: say so once
+                log.info("%s: %s is in the store already: skipped", self.robot, demo_id)
             return None
         found = self.open.get(demo_id)
         if found is None:  # started before we came: follow it from what we have

@@ -59,7 +59,7 @@ class DemoRecord(msgspec.Struct):
     name: str = ""
     salient: list[str] = []
     track: str = ""
-    #: Who published its boundaries (the segmenter session's id); "" when not known.
+    #: Who published its boundaries (the segmenter publisher's zid/eid); "" when not known.
     source: str = ""
 
 

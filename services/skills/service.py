@@ -11,8 +11,8 @@ subscribers with history, so a late start still follows the demonstration). Out:
   (:class:`RenameBehavior` -> :class:`CommandReply`, refused with the reason);
 - a liveliness token ``alive_key(robot, "skills")``.
 
-Callbacks only queue raw samples (with their timestamp: the publishing session's id
-and wall clock); the thread calling :func:`run` decodes and processes them. A malformed
+Callbacks only queue raw samples (with who published them and when, :func:`_stamp`);
+the thread calling :func:`run` decodes and processes them. A malformed
 payload is logged (throttled) and dropped.
 """
 
@@ -213,14 +213,24 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
 
 
 def _stamp(sample: zenoh.Sample) -> tuple[str, float | None]:
-    """``(id of the publishing session, its wall clock in Unix seconds)``; ``("", None)``."""
-    stamp = sample.timestamp
+    """``(who published it, when)``: the publisher's entity id, and Unix seconds.
+
+    The id is the advanced publisher's (``zid/eid`` from the sample's source info; or
+    the timestamp's id): the same for a sample replayed from its history, another for
+    the next run's. The time is the sample's timestamp, or now (when it arrived).
+    """
+    info, stamp = sample.source_info, sample.timestamp
+    source = ""
+    if info is not None:
+        source = f"{info.source_id.zid}/{info.source_id.eid}"
+    elif stamp is not None:
+        source = str(stamp.get_id())
     if stamp is None:
-        return "", None
+        return source, time.time()
     try:
-        return str(stamp.get_id()), stamp.get_time().timestamp()
+        return source, stamp.get_time().timestamp()
     except (AttributeError, ValueError, OverflowError):
-        return str(stamp.get_id()), None
+        return source, time.time()
 
 
 def _rename(labeler: Labeler, query: zenoh.Query) -> None:

@@ -13,7 +13,8 @@ import functools
 import json
 import logging
 import threading
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -55,6 +56,81 @@ def resolve(name: str) -> Scenario:
     return scenarios.get(name)
 
 
+@contextmanager
+def stack(
+    scenario: Scenario,
+    out_dir: Path,
+    *,
+    seed: int = 0,
+    robot: str = "r1",
+    segmenter_args: Sequence[str] = (),
+) -> Iterator[orchestrate.Running]:
+    """The robot, feature and segmenter services of ``scenario``, in-process, on their own bus."""
+    launch = orchestrate.Launch(
+        world=scenario.world,
+        out_dir=out_dir,
+        robot=robot,
+        seed=seed,
+        mirror=False,
+        segmenter_args=tuple(segmenter_args),
+        robot_args=scenario.robot_args(),
+    )
+    with orchestrate.start(launch, in_process=True) as running:
+        yield running
+
+
+class Skills:
+    """A skills service on its own session beside ``running``, and the labels it published.
+
+    A context manager: the service starts on entry and stops (session closed) on exit.
+    """
+
+    def __init__(self, running: orchestrate.Running, config: SkillsConfig) -> None:
+        self.running, self.config = running, config
+        self.heard: list[SegmentLabel] = []
+        self._stop = threading.Event()
+        self._session = open_session(
+            ZenohOptions(mode="peer", connect=(running.endpoint,), multicast=False)
+        )
+        self._thread = threading.Thread(
+            target=run, args=(self._session, config, self._stop), name="skills", daemon=True
+        )
+        self._listener = running.session.declare_subscriber(
+            keys.labels_key(config.robot), functools.partial(_collect, self.heard)
+        )
+
+    def __enter__(self) -> Skills:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *_: object) -> None:
+        self._stop.set()
+        self._thread.join(timeout=10.0)
+        self._listener.undeclare()
+        self._session.close()
+
+
+def drive(
+    running: orchestrate.Running,
+    scenario: Scenario,
+    stop: threading.Event,
+    *,
+    robot: str = "r1",
+    skills: bool = True,
+) -> TeacherResult:
+    """The scripted teacher's run of ``scenario`` (waiting for the skills service too)."""
+    services = (*running.services, "skills") if skills else running.services
+    return run_teacher(
+        running.session,
+        scenario,
+        scenario_places(scenario),
+        TeacherConfig(robot=robot, services=services),
+        None,
+        stop,
+        check=running.check,
+    )
+
+
 def teach(
     names: Sequence[str | Scenario],
     store: Path,
@@ -73,46 +149,16 @@ def teach(
             break
         scenario = resolve(name) if isinstance(name, str) else name
         label = scenario.name
-        launch = orchestrate.Launch(
-            world=scenario.world,
-            out_dir=store / "runs" / label,
-            robot=robot,
-            seed=seed,
-            mirror=False,
-            segmenter_args=tuple(segmenter_args),
-            robot_args=scenario.robot_args(),
-        )
         before = len(Repertoire.load(store / "repertoire.json").data.demos)
-        with orchestrate.start(launch, in_process=True) as running:
-            skills_stop = threading.Event()
-            session = open_session(
-                ZenohOptions(mode="peer", connect=(running.endpoint,), multicast=False)
-            )
-            config = SkillsConfig(robot=robot, store=store)
-            thread = threading.Thread(
-                target=run, args=(session, config, skills_stop), name="skills", daemon=True
-            )
-            heard: list[SegmentLabel] = []
-            listener = running.session.declare_subscriber(
-                keys.labels_key(robot), functools.partial(_collect, heard)
-            )
-            thread.start()
-            try:
-                result = run_teacher(
-                    running.session,
-                    scenario,
-                    scenario_places(scenario),
-                    TeacherConfig(robot=robot, services=(*launch.services, "skills")),
-                    None,
-                    stop,
-                    check=running.check,
-                )
-                record_id = _wait_learned(store, before, learn_timeout)
-            finally:
-                skills_stop.set()
-                thread.join(timeout=10.0)
-                listener.undeclare()
-                session.close()
+        out_dir = store / "runs" / label
+        with (
+            stack(
+                scenario, out_dir, seed=seed, robot=robot, segmenter_args=segmenter_args
+            ) as running,
+            Skills(running, SkillsConfig(robot=robot, store=store)) as skills,
+        ):
+            result = drive(running, scenario, stop, robot=robot)
+            record_id = _wait_learned(store, before, learn_timeout)
         truth_dir = store / "truth"
         truth_dir.mkdir(parents=True, exist_ok=True)
         (truth_dir / f"{record_id}.json").write_text(
@@ -120,7 +166,7 @@ def teach(
             + "\n"
         )
         log.info("%s: taught as %s", label, record_id)
-        taught.append(Taught(label, record_id, result, list(heard)))
+        taught.append(Taught(label, record_id, result, list(skills.heard)))
     return taught
 
 
