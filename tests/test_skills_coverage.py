@@ -115,3 +115,19 @@ def test_a_restart_publishes_each_label_once(tmp_path: Path) -> None:
     # A new run's demo-1 (another segmenter session) is a new demonstration.
     assert len(_teach(_labeler(tmp_path), _track(), "bb")) == 3
     assert len(Repertoire.load(tmp_path / "repertoire.json").data.demos) == 2
+
+
+def test_labels_the_reclustering_changed_are_sent_again_once(tmp_path: Path) -> None:
+    labeler = _labeler(tmp_path)
+    _teach(labeler, _track(), "aa")
+    # A second demonstration like the first: its live labels are the behaviors' own.
+    again = _labeler(tmp_path)
+    labels = _teach(again, _track(), "bb")
+    assert labels[:3] == ["demo-1:1", "demo-1:2", "demo-1:3"]
+    assert len(labels) == len(set(labels[3:])) + 3  # updates only, each once
+    # A performance (label only) is labeled, never learned.
+    perform = _labeler(tmp_path)
+    perform.label_only("")
+    assert len(_teach(perform, _track(), "cc")) == 3
+    assert len(Repertoire.load(tmp_path / "repertoire.json").data.demos) == 2
+    assert list((tmp_path / "performances").glob("*.json"))

@@ -71,8 +71,12 @@ def test_a_restarted_service_publishes_no_label_twice(
             result = drive(running, scenario, threading.Event())
             assert poll(lambda: bool(_demos(store)), HEAR, interval=0.1)
         assert result.summary is not None
-        indices = sorted(label.index for label in first.heard)
-        assert indices == [s.index for s in result.summary.segments]  # each once
+        assert sorted({label.index for label in first.heard}) == [
+            s.index for s in result.summary.segments
+        ]
+        # Each label once; one is sent again only as an update (re-clustering renamed it).
+        sent = [(label.index, label.behavior, label.name) for label in first.heard]
+        assert len(sent) == len(set(sent))
         with Skills(running, SkillsConfig(store=store)) as again:
             assert poll(lambda: _skipped(caplog, result.demo), HEAR, interval=0.1)
             time.sleep(0.5)

@@ -92,6 +92,13 @@ class Labeler:
         self.learned: list[DemoRecord] = []
         self.refused: list[str] = []
         self._told: set[tuple[str, str]] = set()
+        #: Names of demonstrations to label without learning from (performances, issue 19).
+        self.performances: set[str] = set()
+
+    def label_only(self, name: str) -> None:
+        """Label, but do not learn from, the demonstration that starts as ``name`` (a
+        performance the service runs itself)."""
+        self.performances.add(name)
 
     # --- inputs ----------------------------------------------------------------------------
 
@@ -148,7 +155,7 @@ class Labeler:
                     keep.append(p)
             demo.pending = keep
             if demo.summary is not None and not demo.pending:
-                self._learn(demo)
+                out.extend(self._learn(demo))
         return out
 
     # --- work --------------------------------------------------------------------------------
@@ -199,19 +206,21 @@ class Labeler:
         )
         return label
 
-    def _learn(self, demo: _Open) -> None:
+    def _learn(self, demo: _Open) -> list[SegmentLabel]:
+        """Learn ``demo`` (or keep it as a performance, or refuse it); labels to send again."""
         summary = demo.summary
         assert summary is not None
         del self.open[demo.demo]
         self.done.add((demo.source, demo.demo))
-        folder = "tracks" if self.learn else "performances"
+        learn = self.learn and demo.name not in self.performances
+        folder = "tracks" if learn else "performances"
         wanted = f"{self.robot}-{demo.name or demo.demo}"
-        record_id = self.repertoire.unique_demo_id(wanted) if self.learn else wanted
+        record_id = self.repertoire.unique_demo_id(wanted) if learn else wanted
         samples = self.recorder.between(summary.t_start, summary.t_end)
         gap = check_cover(samples, summary.t_start, summary.t_end, self.recorder.rate)
         if gap is not None:
             self._refuse(demo, record_id, gap, len(samples))
-            return
+            return []
         closing = {
             b.index: sorted({f"{c.feature}:{c.kind}" for c in b.candidates})
             for b in summary.boundaries
@@ -244,9 +253,9 @@ class Labeler:
             record_id, self.robot, demo.demo, world, segments, demo.name, demo.salient, track_rel
         )
         record.source = demo.source
-        if not self.learn:
+        if not learn:
             self._keep_performance(demo, record, folder)
-            return
+            return []
         self.repertoire.add_demo(record)
         path = self.repertoire.save()
         self.learned.append(record)
@@ -259,6 +268,20 @@ class Labeler:
             len(self.repertoire.behaviors),
             path,
         )
+        return self._relabeled(demo, record)
+
+    def _relabeled(self, demo: _Open, record: DemoRecord) -> list[SegmentLabel]:
+        """The live labels the re-clustering changed (behavior or name), as they are now."""
+        names = {b.id: b.name for b in self.repertoire.behaviors}
+        out = []
+        for seg in record.segments:
+            live = demo.labels.get(seg.index)
+            name = names.get(seg.behavior, seg.behavior)
+            if live is not None and (live.behavior, live.name) != (seg.behavior, name):
+                out.append(
+                    msgspec.structs.replace(live, behavior=seg.behavior, name=name, new=False)
+                )
+        return out
 
     def _refuse(self, demo: _Open, record_id: str, gap: str, samples: int) -> None:
         summary = demo.summary

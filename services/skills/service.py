@@ -212,27 +212,6 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
             item.reply(item.key_expr, encode(view), encoding=JSON)
 
 
-def _stamp(sample: zenoh.Sample) -> tuple[str, float | None]:
-    """``(who published it, when)``: the publisher's entity id, and Unix seconds.
-
-    The id is the advanced publisher's (``zid/eid`` from the sample's source info; or
-    the timestamp's id): the same for a sample replayed from its history, another for
-    the next run's. The time is the sample's timestamp, or now (when it arrived).
-    """
-    info, stamp = sample.source_info, sample.timestamp
-    source = ""
-    if info is not None:
-        source = f"{info.source_id.zid}/{info.source_id.eid}"
-    elif stamp is not None:
-        source = str(stamp.get_id())
-    if stamp is None:
-        return source, time.time()
-    try:
-        return source, stamp.get_time().timestamp()
-    except (AttributeError, ValueError, OverflowError):
-        return source, time.time()
-
-
 def _rename(labeler: Labeler, query: zenoh.Query) -> None:
     with query:
         payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -259,3 +238,24 @@ def _fetch_map(
     world = wait_for_map(session, robot, retry=retry, query_timeout=retry, stop=stop)
     if world is not None:
         inbox.put(("map", world))
+
+
+def _stamp(sample: zenoh.Sample) -> tuple[str, float | None]:
+    """``(who published it, when)``: the publisher's entity id, and Unix seconds.
+
+    The id is the advanced publisher's (``zid/eid`` from the sample's source info; or
+    the timestamp's id): the same for a sample replayed from its history, another for
+    the next run's. The time is the sample's timestamp, or now (when it arrived).
+    """
+    info, stamp = sample.source_info, sample.timestamp
+    source = ""
+    if info is not None:
+        source = f"{info.source_id.zid}/{info.source_id.eid}"
+    elif stamp is not None:
+        source = str(stamp.get_id())
+    if stamp is None:
+        return source, time.time()
+    try:
+        return source, stamp.get_time().timestamp()
+    except (AttributeError, ValueError, OverflowError):
+        return source, time.time()
