@@ -8,39 +8,22 @@ where the box ended up is read from the robot's map (the simulation's own positi
 from __future__ import annotations
 
 import math
-import threading
 import time
-from collections.abc import Callable, Iterator
 from typing import Any
 
 import pytest
-import zenoh
-from test_robot_take_put import States, send
+from test_robot_take_put import robot as robot_service  # noqa: F401 - the fixture
+from test_robot_take_put import send
 
 from protocol import keys
 from protocol.bus import wait_for_map
 from protocol.messages import BoxMoved, Point, VelocityCommand, WaypointsCommand, decode
-from services.robot.config import RobotConfig
-from services.robot.service import run
 
 
-@pytest.fixture
-def robot(peers: Callable[[], zenoh.Session]) -> Iterator[tuple[zenoh.Session, States]]:
-    server, client = peers(), peers()
-    states = States(client)
-    stop = threading.Event()
-    config = RobotConfig(world="pick-and-place", max_speed=True)
-    thread = threading.Thread(target=run, args=(server, config, stop), daemon=True)
-    thread.start()
-    yield client, states
-    stop.set()
-    thread.join(timeout=10)
-    assert not thread.is_alive()
-    states.sub.undeclare()
-
-
-def test_a_waypoint_on_a_box_is_refused_and_a_dragged_box_is_reported(robot: Any) -> None:
-    client, states = robot
+def test_a_waypoint_on_a_box_is_refused_and_a_dragged_box_is_reported(
+    robot_service: Any,  # noqa: F811 - the fixture imported above
+) -> None:
+    client, states = robot_service
     moved: list[BoxMoved] = []
     sub = client.declare_subscriber(
         keys.box_moved_key("r1"), lambda s: moved.append(decode(s.payload.to_bytes(), BoxMoved))

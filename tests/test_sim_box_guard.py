@@ -11,7 +11,7 @@ import math
 
 import pytest
 
-from protocol.messages import TakeCommand
+from protocol.messages import BoxMoved, TakeCommand
 from services.robot.contact import pushes
 from services.robot.tasks import take
 from sim.contact import ContactWatch
@@ -26,6 +26,20 @@ from sim.worlds.base import World
 @pytest.fixture(scope="module")
 def world() -> World:
     return load("pick-and-place")  # red-1 at (2.0, 2.4); the robot starts at (5.2, 4.0)
+
+
+def _run(
+    sim: Simulation, watch: ContactWatch, seconds: float, *, until_idle: bool
+) -> list[BoxMoved]:
+    """Step ``sim`` (until idle, or for ``seconds``), the pushes seen on 10 Hz ticks."""
+    reports: list[BoxMoved] = []
+    for _ in range(int(seconds / CONTROL_PERIOD)):
+        if until_idle and not sim.busy:
+            break
+        sim.step()
+        if sim.ticks % 4 == 0:
+            reports += pushes(sim, watch, "r1")
+    return reports
 
 
 def _box(sim: Simulation, name: str) -> tuple[float, float]:
@@ -49,14 +63,7 @@ def test_a_route_through_a_box_is_planned_around_it(world: World) -> None:
     sim.command(Waypoints("append", (Point(3.2, 2.4), Point(0.9, 2.4))))
     leg = sim.navigator.queue[1]
     assert isinstance(leg, WaypointTask) and leg.detour  # straight, it would run over red-1
-    watch = ContactWatch()
-    reports = []
-    for _ in range(int(120 / CONTROL_PERIOD)):
-        if not sim.busy:
-            break
-        sim.step()
-        if sim.ticks % 4 == 0:
-            reports += pushes(sim, watch, "r1")
+    reports = _run(sim, ContactWatch(), 120, until_idle=True)
     assert not sim.busy
     x, y, _ = sim.pose_tuple()
     assert math.dist((x, y), (0.9, 2.4)) < 0.15
@@ -74,11 +81,7 @@ def test_dragging_a_box_by_contact_is_reported_and_a_take_is_not(world: World) -
     # Drive west, straight through red-1 (the velocity command's way in, which no
     # planner checks), for 4 s at 0.4 m/s; then stand still.
     sim.override = lambda t, t0=sim.t: (0.4, 0.0) if t < t0 + 4.0 else None
-    reports = []
-    for _ in range(int(6.0 / CONTROL_PERIOD)):
-        sim.step()
-        if sim.ticks % 4 == 0:
-            reports += pushes(sim, watch, "r1")
+    reports = _run(sim, watch, 6.0, until_idle=False)
     moved = math.dist(_box(sim, "red-1"), start)
     assert moved > 0.5  # ground truth: MuJoCo moved the box
     assert reports and {r.object_id for r in reports} == {"red-1"}
@@ -87,13 +90,6 @@ def test_dragging_a_box_by_contact_is_reported_and_a_take_is_not(world: World) -
     assert "object.red.1 pushed" in reports[0].message and "not held" in reports[0].message
     # A take holds its box: carrying it is no push.
     sim = Simulation(world, seed=0)
-    watch = ContactWatch()
     assert take(sim, TakeCommand(box="object.blue.2")).accepted
-    taken: list[object] = []
-    for _ in range(int(120 / CONTROL_PERIOD)):
-        if not sim.busy:
-            break
-        sim.step()
-        if sim.ticks % 4 == 0:
-            taken += pushes(sim, watch, "r1")
+    taken = _run(sim, ContactWatch(), 120, until_idle=True)
     assert sim.gripper.holding == "blue-2" and taken == []

@@ -18,7 +18,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 from mcap.reader import make_reader
-from test_skills_task import demonstration
+from test_skills_export import store  # noqa: F401 - the fixture: two demonstrations
 
 from services.skills.export import export_lerobot
 from services.skills.export_mcap import export_mcap
@@ -27,15 +27,6 @@ from services.skills.repertoire import Repertoire
 from services.skills.track import read_track, write_track
 
 RECORDED = datetime(2026, 3, 14, 9, 26, 53, tzinfo=UTC)
-
-
-@pytest.fixture
-def store(tmp_path: Path) -> Path:
-    rep = Repertoire(path=tmp_path / "repertoire.json")
-    rep.add_demo(demonstration(tmp_path, "a", 0.55))
-    rep.add_demo(demonstration(tmp_path, "b", 0.65))
-    rep.save()
-    return tmp_path
 
 
 def _flatten(d: dict[str, Any], parent: str = "") -> dict[str, Any]:
@@ -63,7 +54,7 @@ def load_stats(root: Path) -> dict[str, dict[str, np.ndarray]]:
     return _unflatten({k: np.array(v) for k, v in _flatten(stats).items()})
 
 
-def test_stats_json_has_lerobots_layout_and_normalizes_the_data(store: Path) -> None:
+def test_stats_json_has_lerobots_layout_and_normalizes_the_data(store: Path) -> None:  # noqa: F811
     rep = Repertoire.load(store / "repertoire.json")
     out = store / "dataset"
     export_lerobot(rep, ["a", "b"], out, task="fetch", store=store)
@@ -95,14 +86,14 @@ def test_stats_json_has_lerobots_layout_and_normalizes_the_data(store: Path) -> 
     assert np.abs(normalized.mean(axis=0)).max() < 1e-3
 
 
-def _stamp_track(store: Path, record_id: str, when: datetime) -> None:
-    path = store / f"tracks/{record_id}.track.jsonl"
+def _stamp_track(root: Path, record_id: str, when: datetime) -> None:
+    path = root / f"tracks/{record_id}.track.jsonl"
     track = read_track(path)
     header = msgspec.structs.replace(track.header, wall_start=when.timestamp(), sim_start=0.0)
     write_track(path, header, track.samples)
 
 
-def test_mcap_logs_on_the_wall_clock_with_foxglove_schemas_and_a_gripper(store: Path) -> None:
+def test_mcap_logs_on_the_wall_clock_with_foxglove_schemas_and_a_gripper(store: Path) -> None:  # noqa: F811
     _stamp_track(store, "a", RECORDED)
     rep = Repertoire.load(store / "repertoire.json")
     path = store / "a.mcap"
@@ -134,7 +125,7 @@ def test_mcap_logs_on_the_wall_clock_with_foxglove_schemas_and_a_gripper(store: 
     assert [line["level"] for line in logs] == [2] * 4 and "approach-red" in logs[2]["message"]
 
 
-def test_mcap_of_an_older_track_dates_from_its_file(store: Path) -> None:
+def test_mcap_of_an_older_track_dates_from_its_file(store: Path) -> None:  # noqa: F811
     rep = Repertoire.load(store / "repertoire.json")
     path = store / "b.mcap"
     export_mcap(rep, "b", path, store=store)

@@ -35,11 +35,15 @@ def _skipped(caplog: pytest.LogCaptureFixture, demo: str) -> bool:
     return any(f"{demo} is in the store already: skipped" in r.getMessage() for r in caplog.records)
 
 
-def test_started_after_the_demonstration_it_refuses_and_says_why(
-    tmp_path: Path, caplog: pytest.LogCaptureFixture
-) -> None:
+@pytest.fixture
+def store(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> Path:
     caplog.set_level(logging.INFO, logger="apprentice.skills")
-    store = tmp_path / "skills"
+    return tmp_path / "skills"
+
+
+def test_started_after_the_demonstration_it_refuses_and_says_why(
+    tmp_path: Path, store: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     scenario = resolve("clockwise")
     with stack(scenario, tmp_path / "run") as running:
         result = drive(running, scenario, threading.Event(), skills=False)
@@ -61,10 +65,8 @@ def test_started_after_the_demonstration_it_refuses_and_says_why(
 
 
 def test_a_restarted_service_publishes_no_label_twice(
-    tmp_path: Path, caplog: pytest.LogCaptureFixture
+    tmp_path: Path, store: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    caplog.set_level(logging.INFO, logger="apprentice.skills")
-    store = tmp_path / "skills"
     scenario = resolve("clockwise")
     with stack(scenario, tmp_path / "run") as running:
         with Skills(running, SkillsConfig(store=store)) as first:

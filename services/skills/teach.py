@@ -66,14 +66,15 @@ def stack(
     segmenter_args: Sequence[str] = (),
 ) -> Iterator[orchestrate.Running]:
     """The robot, feature and segmenter services of ``scenario``, in-process, on their own bus."""
+    args = (tuple(segmenter_args), scenario.robot_args())
     launch = orchestrate.Launch(
-        world=scenario.world,
-        out_dir=out_dir,
-        robot=robot,
-        seed=seed,
+        scenario.world,
+        out_dir,
+        robot,
+        seed,
         mirror=False,
-        segmenter_args=tuple(segmenter_args),
-        robot_args=scenario.robot_args(),
+        segmenter_args=args[0],
+        robot_args=args[1],
     )
     with orchestrate.start(launch, in_process=True) as running:
         yield running
