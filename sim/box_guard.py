@@ -17,9 +17,11 @@ of a box's centre, straight on, which keeps the 0.30 m a 0.22 m box needs.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 from collections.abc import Sequence
+from typing import Protocol
 
 from sim.errors import CommandRejected
 from sim.planner import GridPlanner
@@ -122,6 +124,29 @@ def _pushes(label: str, goal: XY, box: Box, path: Sequence[XY], why: str) -> str
         f"the box's centre (the robot needs {contact_distance(box):.2f} m) and there is no "
         f"way around it ({why}); add a waypoint beside the box or take it"
     )
+
+
+class Leg(Protocol):
+    """A queued leg (:class:`sim.navigation.WaypointTask`): its goal and planned path."""
+
+    goal: XY
+    path: list[XY]
+    detour: bool
+
+
+def clear_route(legs: Sequence[Leg], start: XY, boxes: Sequence[Box], planner: GridPlanner) -> None:
+    """Re-plan, in place and around ``boxes``, each leg about to be driven that would push one.
+
+    For legs that were not checked when queued (after a gripper action, a take or a put).
+    A leg with no way around stays as planned: the push it makes is reported
+    (:mod:`sim.contact`).
+    """
+    for leg in legs:
+        path = [start, *leg.path[1:]]
+        if boxes and not leg.detour and in_the_way(path, boxes):
+            with contextlib.suppress(CommandRejected):
+                leg.path, leg.detour = guard_leg(path, boxes, "waypoint", planner)
+        start = leg.goal
 
 
 def loose_boxes(boxes: Sequence[Box], holding: str | None, *, later: bool) -> list[Box]:

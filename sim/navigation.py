@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from sim import box_guard
@@ -127,6 +127,8 @@ class Navigator:
         self._stall_time = 0.0
         self.job: Job | None = None  # the latest take or put
         self._jobs = 0
+        #: The boxes routes keep clear of when they start (set by the simulation).
+        self.loose_boxes: Callable[[], Sequence[Box]] | None = None
 
     # --- commands --------------------------------------------------------------------
 
@@ -351,6 +353,8 @@ class Navigator:
                 break
             tasks.append(task)
         here = pose[:2]
+        if self.loose_boxes is not None and tasks[0].job is None:
+            box_guard.clear_route(tasks, here, self.loose_boxes(), self.planner)
         try:  # re-plan the first leg from the actual pose (the robot stops a little off)
             if tasks[0].detour:
                 raise CommandRejected("planned around boxes: keep that path")

@@ -98,6 +98,9 @@ class Simulation:
         self.planner = GridPlanner(world.bounds, world.walls, world.obstacles)
         limits = Limits(cruise=cruise, max_speed=max_speed)
         self.navigator = Navigator(self.planner, PurePursuit(limits))
+        self.navigator.loose_boxes = lambda: loose_boxes(
+            self.boxes(), self.gripper.holding, later=False
+        )
         self.ticks = 0
         self.paused = False  # Pause: brake and start no queued task
         # A velocity command (services/robot/velocity.py): (v, w) at time t, None once lapsed.

@@ -18,7 +18,7 @@ from sim.contact import ContactWatch
 from sim.errors import CommandRejected
 from sim.navigation import WaypointTask
 from sim.simulation import CONTROL_PERIOD, Simulation
-from sim.types import Point, Waypoints
+from sim.types import Grip, Point, Waypoints
 from sim.worlds import load
 from sim.worlds.base import World
 
@@ -69,6 +69,21 @@ def test_a_route_through_a_box_is_planned_around_it(world: World) -> None:
     assert math.dist((x, y), (0.9, 2.4)) < 0.15
     assert math.dist(_box(sim, "red-1"), before) < 0.02  # untouched
     assert reports == []
+
+
+def test_a_route_queued_after_a_gripper_action_is_cleared_when_it_starts(world: World) -> None:
+    sim = Simulation(world, seed=0)
+    before = _box(sim, "red-1")
+    sim.command(Waypoints("append", (Point(3.2, 2.4),)))
+    sim.command(Grip("lower", queued=True))  # the boxes may move before what follows
+    sim.command(Waypoints("append", (Point(0.9, 2.4),)))  # not checked now: straight through
+    leg = sim.navigator.queue[-1]
+    assert isinstance(leg, WaypointTask) and not leg.detour
+    reports = _run(sim, ContactWatch(), 120, until_idle=True)
+    assert leg.detour  # re-planned around red-1 when its route started
+    x, y, _ = sim.pose_tuple()
+    assert math.dist((x, y), (0.9, 2.4)) < 0.15
+    assert math.dist(_box(sim, "red-1"), before) < 0.02 and reports == []
 
 
 def test_dragging_a_box_by_contact_is_reported_and_a_take_is_not(world: World) -> None:
