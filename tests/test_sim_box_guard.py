@@ -108,3 +108,22 @@ def test_dragging_a_box_by_contact_is_reported_and_a_take_is_not(world: World) -
     assert take(sim, TakeCommand(box="object.blue.2")).accepted
     taken = _run(sim, ContactWatch(), 120, until_idle=True)
     assert sim.gripper.holding == "blue-2" and taken == []
+
+
+def test_contact_watch_tells_pushes_from_jitter_and_carrying() -> None:
+    watch = ContactWatch()
+    t = 0.0
+
+    def at(x: float, holding: str | None = None) -> list[float]:
+        nonlocal t
+        t += 0.1
+        return [p.distance for p in watch.update(t, {"red-1": (x, 2.0)}, holding)]
+
+    assert at(1.0) == [] and at(1.003) == [] and at(1.05) == []  # jitter, a nudge
+    assert [at(1.0 + 0.1 * k, holding="red-1") for k in range(10)] == [[]] * 10  # carried
+    assert at(1.9) == []  # put down there: its new rest
+    pushed = [d for k in range(1, 23) for d in at(1.9 - 0.02 * k)]  # 0.44 m in 2.2 s
+    rest = [d for _ in range(10) for d in at(1.46)]
+    assert len(pushed) == 1  # one a second while it goes on (1.7 s past the 0.10 m)
+    assert sum(pushed + rest) == pytest.approx(0.44, abs=1e-6) and len(rest) == 1
+    assert [d for _ in range(10) for d in at(1.46)] == []  # at rest: told once
