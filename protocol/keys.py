@@ -103,6 +103,16 @@ def parse_detections_key(key: str) -> str:
     return _parse(key, "detections")
 
 
+def box_moved_key(robot: str) -> str:
+    """A box the robot does not hold moved by contact (:class:`BoxMoved`, robot service)."""
+    return _build(robot, "box-moved")
+
+
+def parse_box_moved_key(key: str) -> str:
+    """Robot id of a :func:`box_moved_key`."""
+    return _parse(key, "box-moved")
+
+
 def map_key(robot: str) -> str:
     """Queryable answering the world map (walls, obstacles, objects, bounds)."""
     return _build(robot, "map")
@@ -298,16 +308,3 @@ def velocity_cmd_key(robot: str) -> str:
 def parse_velocity_cmd_key(key: str) -> str:
     """Robot id of a :func:`velocity_cmd_key`."""
     return _parse(key, "cmd", "velocity")
-
-
-# --- box moved by contact (issue 19) --------------------------------------------------------
-
-
-def box_moved_key(robot: str) -> str:
-    """A box the robot does not hold moved by contact (:class:`BoxMoved`, robot service)."""
-    return _build(robot, "box-moved")
-
-
-def parse_box_moved_key(key: str) -> str:
-    """Robot id of a :func:`box_moved_key`."""
-    return _parse(key, "box-moved")

@@ -127,6 +127,24 @@ class Detections(Message, tag="detections"):
     objects: Annotated[list[Detection], Meta(max_length=MAX_OBJECTS)] = []
 
 
+class BoxMoved(Message, tag="box-moved"):
+    """A box the robot does not hold moved by contact (pushed or dragged) by ``distance`` m.
+
+    Published by the robot service on ``box_moved_key`` once the box came to rest (at
+    most once a second while a push goes on): from ``start`` to ``end`` (world frame),
+    at sim time ``t``. ``object_id`` is the wire id (``red-1``); ``message`` a line for
+    the teacher naming the box as its feature does (``object.red.1``).
+    """
+
+    robot: Name
+    t: NonNegative
+    object_id: Name
+    start: Point
+    end: Point
+    distance: NonNegative
+    message: Text = ""
+
+
 # --- teacher commands (queryables under <robot>/cmd/<name>) -------------------------------
 
 WaypointAction = Literal["append", "replace", "clear"]
@@ -710,24 +728,3 @@ class VelocityCommand(Message, tag="velocity"):
     v: Annotated[float, Meta(ge=-1.2, le=1.2)]
     omega: Annotated[float, Meta(ge=-3.0, le=3.0)]
     duration: Annotated[float, Meta(gt=0.0, le=2.0)] = 0.25
-
-
-# --- box moved by contact (issue 19) ---------------------------------------------------------
-
-
-class BoxMoved(Message, tag="box-moved"):
-    """A box the robot does not hold moved by contact (pushed or dragged) by ``distance`` m.
-
-    Published by the robot service on ``box_moved_key`` once the box came to rest (at
-    most once a second while a push goes on): from ``start`` to ``end`` (world frame),
-    at sim time ``t``. ``object_id`` is the wire id (``red-1``); ``message`` a line for
-    the teacher naming the box as its feature does (``object.red.1``).
-    """
-
-    robot: Name
-    t: NonNegative
-    object_id: Name
-    start: Point
-    end: Point
-    distance: NonNegative
-    message: Text = ""
