@@ -171,9 +171,9 @@ def _publish_tick(sim: Simulation, bus: Bus, robot: str) -> None:
         scan = translate.scan_message(sim, robot)
         bus.publish(bus.detections, detections)
         bus.publish(bus.scan, scan)
-        bus.last_tick = [(bus.state, state), (bus.detections, detections), (bus.scan, scan)]
-        for moved in contact.pushes(sim, bus.contacts, robot):
+        for moved in contact.pushes(sim, bus.contacts, robot):  # boxes moved, not held
             bus.publish(bus.box_moved, moved)
+        bus.last_tick = [(bus.state, state), (bus.detections, detections), (bus.scan, scan)]
 
 
 def _answer(sim: Simulation, bus: Bus, robot: str, budget: float = ANSWER_BUDGET) -> bool:
