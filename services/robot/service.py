@@ -28,9 +28,10 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
-from services.robot import contact, tasks, translate, velocity
+from services.robot import tasks, translate, velocity
 from services.robot.bus import Bus, Request, reply
 from services.robot.config import RobotConfig
+from services.robot.contact import pushes
 from sim.simulation import CONTROL_PERIOD, Simulation
 
 log = logging.getLogger("apprentice.robot")
@@ -171,7 +172,7 @@ def _publish_tick(sim: Simulation, bus: Bus, robot: str) -> None:
         scan = translate.scan_message(sim, robot)
         bus.publish(bus.detections, detections)
         bus.publish(bus.scan, scan)
-        for moved in contact.pushes(sim, bus.contacts, robot):  # boxes moved, not held
+        for moved in pushes(sim, bus.contacts, robot):  # boxes moved by contact, not held
             bus.publish(bus.box_moved, moved)
         bus.last_tick = [(bus.state, state), (bus.detections, detections), (bus.scan, scan)]
 
