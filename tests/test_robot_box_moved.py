@@ -17,7 +17,14 @@ from test_robot_take_put import send
 
 from protocol import keys
 from protocol.bus import wait_for_map
-from protocol.messages import BoxMoved, Point, VelocityCommand, WaypointsCommand, decode
+from protocol.messages import (
+    BoxMoved,
+    Point,
+    StopCommand,
+    VelocityCommand,
+    WaypointsCommand,
+    decode,
+)
 
 
 def test_a_waypoint_on_a_box_is_refused_and_a_dragged_box_is_reported(
@@ -38,6 +45,7 @@ def test_a_waypoint_on_a_box_is_refused_and_a_dragged_box_is_reported(
             lambda s: s.nav == "idle" and abs(s.pose.x - 2.9) < 0.1 and abs(s.pose.theta) > 3.1,
             timeout=60,
         )
+        assert send(client, "stop", StopCommand()).accepted  # the last degrees of the turn
         # Straight on into red-1 by velocity (what no planner checks), 3 s at 0.4 m/s.
         for _ in range(6):
             answer = send(client, "velocity", VelocityCommand(v=0.4, omega=0.0, duration=0.5))
