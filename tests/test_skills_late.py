@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 
 from protocol.bus import poll
+from services.cli import main as apprentice
 from services.skills.repertoire import Repertoire
 from services.skills.service import SkillsConfig
 from services.skills.teach import Skills, drive, resolve, stack
@@ -42,7 +43,10 @@ def store(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> Path:
 
 
 def test_started_after_the_demonstration_it_refuses_and_says_why(
-    tmp_path: Path, store: Path, caplog: pytest.LogCaptureFixture
+    tmp_path: Path,
+    store: Path,
+    caplog: pytest.LogCaptureFixture,
+    capsys: pytest.CaptureFixture[str],
 ) -> None:
     scenario = resolve("clockwise")
     with stack(scenario, tmp_path / "run") as running:
@@ -57,6 +61,8 @@ def test_started_after_the_demonstration_it_refuses_and_says_why(
         assert "no context samples" in refusal["reason"] and "not learned" in refusal["reason"]
         assert late.heard == []  # no segment labeled from nothing
         assert _demos(store) == []
+        assert apprentice(["skills", "show", "--store", str(store)]) == 0
+        assert f"not learned: {path.stem}: no context samples" in capsys.readouterr().out
         # Killed and started again: it knows that one; nothing new, nothing twice.
         with Skills(running, SkillsConfig(store=store)) as again:
             assert poll(lambda: _skipped(caplog, result.demo), HEAR, interval=0.1)

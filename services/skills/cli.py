@@ -6,7 +6,7 @@ Subcommands:
 - ``teach SCENARIO...``: drive scripted demonstrations with the skills service
   listening (robot, features, segmenter in-process), and report purity;
 - ``purity``: purity of a store's repertoire against the taught ground truth;
-- ``show``: the behaviors of a repertoire;
+- ``show``: the behaviors of a repertoire, and the demonstrations it refused (why);
 - ``task DEMO...``: a task model from stored demonstrations, merged by their longest
   common subsequence (``--out FILE`` writes it, ``--show FILE`` prints one);
 - ``export DEMO...``: LeRobot v3 dataset (``--lerobot DIR``) and MCAP (``--mcap DIR``);
@@ -200,6 +200,7 @@ def _purity(store: Path) -> int:
 
 
 def _show(store: Path) -> int:
+    from services.skills.coverage import read_refusals
     from services.skills.repertoire import Repertoire
 
     repertoire = Repertoire.load(store / "repertoire.json")
@@ -207,6 +208,8 @@ def _show(store: Path) -> int:
     for b in repertoire.behaviors:
         renamed = f" (proposed {b.proposed})" if b.renamed else ""
         print(f"{b.id:<6} {b.name:<24} {len(b.members):3d} segments{renamed}")
+    for refusal in read_refusals(store / "refused"):
+        print(f"not learned: {refusal.get('id')}: {refusal.get('reason')}")
     return 0
 
 
