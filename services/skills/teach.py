@@ -25,10 +25,12 @@ from protocol.bus import poll
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import SegmentLabel, decode
 from protocol.session import ZenohOptions, open_session
-from services.demo import orchestrate, scenarios
-from services.demo.route import scenario_places
-from services.demo.scenarios import Scenario
-from services.demo.teacher import TeacherConfig, TeacherResult, run_teacher
+from services.demo.runner.script import scenario_places
+from services.demo.runner.teacher import TeacherConfig, run_teacher
+from services.demo.scenario import builtin
+from services.demo.scenario.model import Scenario
+from services.demo.truth import TeacherResult
+from services.launch import orchestrate
 from services.skills.purity import Part
 from services.skills.repertoire import Repertoire
 from services.skills.service import SkillsConfig, run
@@ -50,10 +52,10 @@ class Taught:
 def resolve(name: str) -> Scenario:
     """A built-in scenario by name, or a scenario file (``*.toml``) by path."""
     if name.endswith(".toml"):
-        from services.demo import schema
+        from services.demo.scenario import schema
 
         return schema.load(Path(name))
-    return scenarios.get(name)
+    return builtin.get(name)
 
 
 @contextmanager
@@ -67,7 +69,7 @@ def stack(
 ) -> Iterator[orchestrate.Running]:
     """The robot, feature and segmenter services of ``scenario``, in-process, on their own bus."""
     args = (tuple(segmenter_args), scenario.robot_args())
-    launch = orchestrate.Launch(
+    launch = orchestrate.DemoRun(
         scenario.world,
         out_dir,
         robot,
