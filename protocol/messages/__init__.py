@@ -63,6 +63,7 @@ from protocol.messages.commands import (
 from protocol.messages.robot import (
     GRASP_OFFSET,
     Bounds,
+    BoxMoved,
     Detection,
     Detections,
     GripperState,
@@ -131,6 +132,7 @@ __all__ = [
     "BehaviorRenamed",
     "Boundary",
     "Bounds",
+    "BoxMoved",
     "Candidate",
     "CandidateKind",
     "CandidateRef",

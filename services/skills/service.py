@@ -11,8 +11,9 @@ subscribers with history, so a late start still follows the demonstration). Out:
   (:class:`RenameBehavior` -> :class:`CommandReply`, refused with the reason);
 - a liveliness token ``alive_key(robot, "skills")``.
 
-Callbacks only queue raw samples; the thread calling :func:`run` decodes and
-processes them. A malformed payload is logged (throttled) and dropped.
+Callbacks only queue raw samples (with who published them and when, :func:`_stamp`);
+the thread calling :func:`run` decodes and processes them. A malformed
+payload is logged (throttled) and dropped.
 """
 
 from __future__ import annotations
@@ -101,7 +102,9 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
     declared: list[Any] = []
 
     def put(kind: str) -> Any:
-        return lambda sample: inbox.put((kind, (str(sample.key_expr), sample.payload.to_bytes())))
+        return lambda sample: inbox.put(
+            (kind, (str(sample.key_expr), sample.payload.to_bytes(), *_stamp(sample)))
+        )
 
     try:
         labels = zext.declare_advanced_publisher(
@@ -175,7 +178,7 @@ def _handle(
     if kind == "map":
         labeler.recorder.set_map(item)
     elif kind == "robot":
-        key, payload = item
+        key, payload = item[0], item[1]
         chunk = key.rsplit("/", 1)[-1]
         message_type = _ROBOT_TYPES.get(chunk)
         if message_type is None:
@@ -188,19 +191,21 @@ def _handle(
         else:
             labeler.recorder.on_detections(message, now)
     elif kind == "boundary":  # boundaries, then the summary, in band (wire @v2)
-        message = decode(item[1], SegmentStream)
+        _, payload, source, wall = item
+        message = decode(payload, SegmentStream)
         if isinstance(message, Boundary):
-            labeler.on_boundary(message, now)
+            labeler.on_boundary(message, now, source)
         else:
-            labeler.on_summary(message, now)
+            labeler.on_summary(message, now, source, wall)
     elif kind == "demo":
-        event = decode(item[1], DemoEvent)
+        _, payload, source, wall = item
+        event = decode(payload, DemoEvent)
         if isinstance(event, DemoStarted):
-            labeler.on_started(event)
+            labeler.on_started(event, wall)
         elif isinstance(event, DemoEnded):
             labeler.on_ended(event)
         elif isinstance(event, DemoSummary):
-            labeler.on_summary(event, now)
+            labeler.on_summary(event, now, source, wall)
     elif kind == "rename":
         _rename(labeler, item, labels)
     elif kind == "repertoire":
@@ -247,3 +252,24 @@ def _fetch_map(
     world = wait_for_map(session, robot, retry=retry, query_timeout=retry, stop=stop)
     if world is not None:
         inbox.put(("map", world))
+
+
+def _stamp(sample: zenoh.Sample) -> tuple[str, float | None]:
+    """``(who published it, when)``: the publisher's entity id, and Unix seconds.
+
+    The id is the advanced publisher's (``zid/eid`` from the sample's source info; or
+    the timestamp's id): the same for a sample replayed from its history, another for
+    the next run's. The time is the sample's timestamp, or now (when it arrived).
+    """
+    info, stamp = sample.source_info, sample.timestamp
+    source = ""
+    if info is not None:
+        source = f"{info.source_id.zid}/{info.source_id.eid}"
+    elif stamp is not None:
+        source = str(stamp.get_id())
+    if stamp is None:
+        return source, time.time()
+    try:
+        return source, stamp.get_time().timestamp()
+    except (AttributeError, ValueError, OverflowError):
+        return source, time.time()
