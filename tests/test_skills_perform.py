@@ -9,7 +9,7 @@ import pytest
 
 from protocol.messages import Detection
 from services.skills.controllers import MIN_FRACTION, Context, Controller, fired
-from services.skills.perform import boxes_paired, perform_trial, taught_sequence
+from services.skills.perform import perform_trial, taught_sequence
 from services.skills.perform_cli import variation
 from services.skills.repertoire import Repertoire
 from services.skills.task import EndEvent, Step, Task, build_task
@@ -55,13 +55,12 @@ def test_controllers_steer_the_right_way() -> None:
     assert v > 0 and w > 0 and not reached  # box ahead on the left
     near = Detection("red-1", "red", 0.0, 0.4)
     assert approach.update(Context(sample(), [near]))[2]  # at the taught distance: reached
-    hidden = approach.update(Context(sample(), [], {"red-1": (0.0, 3.0)}))
-    assert hidden[1] > 0  # not in view: head for its map place (to the left)
+    hidden = Controller(step("approach-red", target="object.red.1", closest=0.4, speed=0.5))
+    assert hidden.update(Context(sample(), [], {"red-1": (0.0, 3.0)}))[1] > 0
+    # not in view: head for its taught place (to the left)
 
 
-def test_boxes_paired_and_seeded_variations() -> None:
-    assert boxes_paired({"red-1": (0, 0), "red-2": (0.5, 0), "blue-1": (5, 5), "blue-2": (5, 5.6)})
-    assert not boxes_paired({"red-1": (0, 0), "red-2": (2, 0)})
+def test_seeded_variations() -> None:
     one, two = (
         variation("pick-and-place", 3, 0.5, 0.3, 20),
         variation("pick-and-place", 3, 0.5, 0.3, 20),

@@ -27,6 +27,7 @@ from protocol.messages import (
     FeatureFrame,
     FeatureStream,
     GripperCommand,
+    MapObject,
     PauseCommand,
     PutCommand,
     StopCommand,
@@ -107,6 +108,8 @@ class Bus:
         self.frame_t: float | None = None  # sim time of the newest feature frame
         self.features_joined = False  # a feature service appeared since last looked
         self.last_tick: list[tuple[zenoh.Publisher, Any]] = []  # the last 10 Hz messages
+        self.taught_map: tuple[MapObject, ...] | None = None  # a performance's map boxes
+        self.truth: Any = None  # a performance's ground-truth recorder (robot/performance.py)
         congestion = zenoh.CongestionControl.BLOCK if blocking else zenoh.CongestionControl.DROP
         self._declared: list[Any] = []
 

@@ -108,6 +108,19 @@ def parser() -> argparse.ArgumentParser:
         metavar="N",
         help="longest dropout, ticks of 0.1 s (a dropout lasts 2..N ticks)",
     )
+    p.add_argument(
+        "--taught-map",
+        default=None,
+        metavar="FILE",
+        help="serve this map of boxes (JSON list, a performance's taught layout) instead of "
+        "where they are now",
+    )
+    p.add_argument(
+        "--truth-out",
+        default=None,
+        metavar="FILE",
+        help="on stopping, write the ground truth (boxes, gripper, true path) to FILE",
+    )
     add_log_level_argument(p)
     add_zenoh_arguments(p)
     return p
@@ -162,6 +175,8 @@ def config_from_args(args: argparse.Namespace) -> RobotConfig:
         start=args.start,
         laser_noise=args.laser_noise,
         camera_noise=camera_noise,
+        taught_map=args.taught_map,
+        truth_out=args.truth_out,
     )
 
 

@@ -50,6 +50,10 @@ class RobotConfig:
     #: In --max-speed, held back this long (wall s) without any new feature frame, the
     #: robot steps on to its next scan and warns, so a wedged feature service cannot stop it.
     hold_timeout: float = 10.0
+    #: A performance's map: the boxes where they were taught (None: where they are now).
+    taught_map: str | None = None
+    #: Where to write the ground truth when the robot stops (a performance's verdict).
+    truth_out: str | None = None
 
     def __post_init__(self) -> None:
         validate_robot(self.robot)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from pathlib import Path
 
 import zenoh
 
@@ -28,7 +29,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
-from services.robot import tasks, translate, velocity
+from services.robot import performance, tasks, translate, velocity
 from services.robot.bus import Bus, Request, reply
 from services.robot.config import RobotConfig
 from sim.simulation import CONTROL_PERIOD, Simulation
@@ -70,9 +71,11 @@ def run(session: zenoh.Session, config: RobotConfig, stop: threading.Event) -> N
         guard.close()
         raise
     bus = Bus(session, config.robot, blocking=config.max_speed)
+    truth = None
     mode = "max speed" if config.max_speed else f"{config.speed:g}x real time"
     log.info("robot %s in world %s, %s", config.robot, config.world, mode)
     try:
+        truth = _performance(sim, bus, config)
         _publish_tick(sim, bus, config.robot)
         if config.max_speed:
             _run_max_speed(sim, bus, config, stop)
@@ -80,9 +83,21 @@ def run(session: zenoh.Session, config: RobotConfig, stop: threading.Event) -> N
             _run_real_time(sim, bus, config, stop)
     finally:
         tasks.abandon(sim)
+        if truth is not None:
+            truth.write(sim)
         bus.close()
         guard.close()
         log.info("robot %s stopped at sim time %.2f s", config.robot, sim.t)
+
+
+def _performance(sim: Simulation, bus: Bus, config: RobotConfig) -> performance.Truth | None:
+    """A performance's taught map and ground-truth recorder (services/robot/performance.py)."""
+    if config.taught_map is not None:
+        bus.taught_map = performance.load_taught_map(Path(config.taught_map))
+        performance.check_taught_map(bus.taught_map, sim)
+    if config.truth_out is not None:
+        bus.truth = performance.Truth(sim, Path(config.truth_out))
+    return bus.truth
 
 
 def _run_real_time(sim: Simulation, bus: Bus, config: RobotConfig, stop: threading.Event) -> None:
@@ -172,6 +187,8 @@ def _publish_tick(sim: Simulation, bus: Bus, robot: str) -> None:
         bus.publish(bus.detections, detections)
         bus.publish(bus.scan, scan)
         bus.last_tick = [(bus.state, state), (bus.detections, detections), (bus.scan, scan)]
+        if bus.truth is not None:
+            bus.truth.tick(sim)
 
 
 def _answer(sim: Simulation, bus: Bus, robot: str, budget: float = ANSWER_BUDGET) -> bool:
@@ -197,7 +214,8 @@ def _answer(sim: Simulation, bus: Bus, robot: str, budget: float = ANSWER_BUDGET
 def _handle(sim: Simulation, bus: Bus, request: Request, robot: str) -> None:
     if request.command is None:  # the map
         with request.query as query:
-            query.reply(request.key, encode(translate.map_message(sim, robot)), encoding=JSON)
+            world_map = translate.map_message(sim, robot, bus.taught_map)
+            query.reply(request.key, encode(world_map), encoding=JSON)
         return
     command = request.command
     if not isinstance(command, StopCommand) and request.arrival < bus.stop_barrier:

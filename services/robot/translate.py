@@ -14,6 +14,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 
+import msgspec
 import numpy as np
 
 from protocol import messages as wire
@@ -295,8 +296,12 @@ def detections_message(sim: Simulation, robot: str) -> wire.Detections:
     return wire_detections(robot, sim.t, sim.detections())
 
 
-def map_message(sim: Simulation, robot: str) -> wire.WorldMap:
-    """The world map with the boxes where they are now."""
+def map_message(
+    sim: Simulation, robot: str, taught: Sequence[wire.MapObject] | None = None
+) -> wire.WorldMap:
+    """The world map with the boxes where they are now (``taught``: those boxes instead)."""
+    if taught is not None:
+        return msgspec.structs.replace(wire_map(robot, sim.world, []), objects=list(taught))
     return wire_map(robot, sim.world, sim.boxes())
 
 

@@ -1,17 +1,23 @@
 """Reactive controllers for the behaviors of a task model, and their end events.
 
-Each controller turns one tick of what the robot senses (:class:`Context`) into a body
-velocity ``(v, omega)`` and says when it has reached its own goal. Pure: no Zenoh.
+Each controller turns one tick of what the robot senses (:class:`Context`: its own pose,
+laser features and camera detections, and the map as it was taught) into a body velocity
+``(v, omega)`` and says when it has reached its own goal. Pure: no Zenoh.
 
 - ``corridor-follow``: keep equal clearance left and right, omega = k (left - right),
-  where both walls are about as near as taught; elsewhere hold the heading;
+  where both walls are about as near as taught; elsewhere head for the place the step
+  ended at when taught;
 - ``wall-follow-right`` / ``-left``: hold the taught clearance to that wall, turn away
-  from a wall ahead, curve toward the side when the wall is lost;
+  from a wall ahead; a lost wall is looked for by curving toward its side for at most a
+  quarter turn (a wall that ended at a corner or doorway is regained within it), then
+  the follower heads for the step's taught end place;
 - ``approach-<color>``, ``carry-to-<color>``: steer to the camera bearing of the step's
-  box and stop at the taught distance; head for its map place while it is out of view;
+  box and stop at the taught distance; out of view, go to where the camera last saw it,
+  else to its taught place, and search there (:class:`Search`);
 - ``back-off``: reverse;
-- ``carry``, ``search``, ``open-space``: head for the map place of the next step's box
-  (none: drive on, turning as taught); after a put-down, back off first.
+- ``carry``, ``search``, ``open-space``: find the next step's box the same way (the step's
+  end event is that box coming into view); with no box to find, head for the step's
+  taught end place (none: drive on, turning as taught); after a put-down, back off first.
 
 The gains are stated constants, not fitted per run.
 """
@@ -32,6 +38,19 @@ MAX_TURN = 1.2
 FRONT_STOP = 0.7  # metres: a wall this near ahead makes a wall-follower turn away
 FRONT_TURN_MAX = 1.2  # ... and it turns no farther out than this (doorways stay passable)
 BACK_OFF = 1.5  # seconds of reversing after a put-down
+#: A lost wall is looked for by curving toward it for at most this much turn (rad).
+LOST_TURN = math.pi / 2
+#: Search: spin rate (rad/s), and a box's place counts as reached this near (m) — the
+#: camera (60 degrees, 4 m) then sees all around the place within one turn.
+SEARCH_SPIN = 0.6
+NEAR_PLACE = 1.0
+#: Vantage points of a widening search: this far from the place, this many around it.
+VANTAGE_RADIUS = 1.5
+VANTAGES = 6
+#: A box seen this far from its taught place has been moved (the report says so), m.
+MOVED = 0.3
+#: A box out of view for less than this (s) is a camera dropout: wait, do not search.
+LOST_GRACE = 1.0
 
 
 def clip(x: float, limit: float) -> float:
@@ -52,11 +71,11 @@ def box_id(feature: str) -> str:
 
 @dataclass
 class Context:
-    """One tick: the track sample, what the camera sees, and where boxes are on the map."""
+    """One tick: the track sample, what the camera sees, and the taught map's box places."""
 
     sample: TrackSample
     detections: list[Detection]
-    boxes: dict[str, tuple[float, float]] = field(default_factory=dict)
+    taught: dict[str, tuple[float, float]] = field(default_factory=dict)
 
 
 def heading_to(sample: TrackSample, x: float, y: float, speed: float) -> tuple[float, float]:
@@ -64,6 +83,48 @@ def heading_to(sample: TrackSample, x: float, y: float, speed: float) -> tuple[f
     bearing = wrap(math.atan2(y - sample.y, x - sample.x) - sample.theta)
     v = speed if abs(bearing) < 0.4 else 0.05
     return v, clip(K_BEARING * bearing, MAX_TURN)
+
+
+def seen_at(sample: TrackSample, d: Detection) -> tuple[float, float]:
+    """Where a detection puts its box on the map (from the robot's own pose)."""
+    angle = sample.theta + d.bearing
+    return sample.x + d.distance * math.cos(angle), sample.y + d.distance * math.sin(angle)
+
+
+@dataclass
+class Search:
+    """Find a box that is not in view: go to its place, turn a full circle there, then
+    try vantage points around it (each a full circle), ever wider. Counts its turning."""
+
+    place: tuple[float, float]
+    vantage: int = -1  # -1: the place itself
+    spun: float = 0.0
+    spinning: bool = False
+    last_theta: float | None = None
+
+    def goal(self) -> tuple[float, float]:
+        """The point the search is going to now."""
+        if self.vantage < 0:
+            return self.place
+        ring = 1 + self.vantage // VANTAGES
+        angle = 2 * math.pi * (self.vantage % VANTAGES) / VANTAGES
+        r = VANTAGE_RADIUS * ring
+        return self.place[0] + r * math.cos(angle), self.place[1] + r * math.sin(angle)
+
+    def update(self, s: TrackSample, speed: float) -> tuple[float, float]:
+        """``(v, omega)`` of the search this tick."""
+        gx, gy = self.goal()
+        if not self.spinning and math.dist((s.x, s.y), (gx, gy)) <= NEAR_PLACE:
+            self.spinning, self.spun, self.last_theta = True, 0.0, s.theta
+        if not self.spinning:
+            return heading_to(s, gx, gy, speed)
+        if self.last_theta is not None:
+            self.spun += abs(wrap(s.theta - self.last_theta))
+        self.last_theta = s.theta
+        if self.spun >= 2 * math.pi:
+            self.vantage += 1
+            self.spinning = False
+        return 0.0, SEARCH_SPIN
 
 
 @dataclass
@@ -75,6 +136,15 @@ class Controller:
     after_drop: bool = False
     t_start: float | None = None
     heading: float | None = None
+    #: Where the camera last saw each box (the robot's own estimate).
+    estimates: dict[str, tuple[float, float]] = field(default_factory=dict)
+    search: Search | None = None
+    #: Sim time each box was last seen.
+    last_seen: dict[str, float] = field(default_factory=dict)
+    #: What happened that a report should say (a box not where taught, a search).
+    notes: list[str] = field(default_factory=list)
+    lost_turn: float = 0.0
+    _last_theta: float | None = None
 
     @property
     def speed(self) -> float:
@@ -82,11 +152,19 @@ class Controller:
         value = self.step.params.get("speed", 0.4)
         return max(0.2, min(0.8, abs(float(value))))
 
+    def end_place(self) -> tuple[float, float] | None:
+        """Where the step ended when taught (None: an old model without it)."""
+        p = self.step.params
+        x, y = p.get("end.x"), p.get("end.y")
+        return (float(x), float(y)) if isinstance(x, float) and isinstance(y, float) else None
+
     def update(self, ctx: Context) -> tuple[float, float, bool]:
         """``(v, omega, reached)`` for this tick."""
         s = ctx.sample
         if self.t_start is None:
             self.t_start = s.t
+        for d in ctx.detections:
+            self._saw(ctx, d)
         name = self.step.name
         if name.startswith("back-off") or (self.after_drop and s.t - self.t_start < BACK_OFF):
             return -0.3, 0.0, False
@@ -96,18 +174,54 @@ class Controller:
             return (*self._wall(s, "right" if "right" in name else "left"), False)
         target = self.step.params.get("target")
         if isinstance(target, str) and (name.startswith("approach") or name.startswith("carry-to")):
-            return self._approach(ctx, target)
+            return self._approach(ctx, box_id(target))
         if self.next_target is not None:
-            place = ctx.boxes.get(box_id(self.next_target))
-            if place is not None:
-                v, w = heading_to(s, place[0], place[1], self.speed)
-                return v, w, False
+            wanted = box_id(self.next_target)
+            seen = next((d for d in ctx.detections if d.object_id == wanted), None)
+            if seen is not None:
+                return self.speed, clip(K_BEARING * seen.bearing, MAX_TURN), False
+            found = self._find(ctx, wanted)
+            if found is not None:
+                return (*found, False)
+        place = self.end_place()
+        if place is not None:
+            return (*heading_to(s, place[0], place[1], self.speed), False)
         turn = {"left": 0.3, "right": -0.3}.get(str(self.step.params.get("turn")), 0.0)
         return self.speed, turn, False
 
+    def _saw(self, ctx: Context, d: Detection) -> None:
+        place = seen_at(ctx.sample, d)
+        taught = ctx.taught.get(d.object_id)
+        if d.object_id not in self.estimates and taught and math.dist(place, taught) > MOVED:
+            self.notes.append(
+                f"{d.object_id} seen at ({place[0]:.2f}, {place[1]:.2f}), "
+                f"{math.dist(place, taught):.2f} m from its taught place"
+            )
+        self.estimates[d.object_id] = place
+        self.last_seen[d.object_id] = ctx.sample.t
+
+    def _find(self, ctx: Context, wanted: str) -> tuple[float, float] | None:
+        """Go to where ``wanted`` was last seen or taught, and search there."""
+        s = ctx.sample
+        if s.t - self.last_seen.get(wanted, -math.inf) < LOST_GRACE:
+            return 0.0, 0.0  # just lost (a camera dropout): wait for it
+        if self.search is None:
+            place = self.estimates.get(wanted) or ctx.taught.get(wanted)
+            if place is None:
+                return None
+            self.search = Search(place)
+        before = self.search.vantage
+        v, w = self.search.update(s, self.speed)
+        if self.search.vantage != before and before == -1:
+            self.notes.append(
+                f"{wanted} not in view at its place ({self.search.place[0]:.2f}, "
+                f"{self.search.place[1]:.2f}): searching with the camera"
+            )
+        return v, w
+
     def _corridor(self, s: TrackSample) -> tuple[float, float]:
         # Centre only between walls about as near as taught; elsewhere (the room the
-        # corridor starts from) hold the heading the step began with.
+        # corridor starts from) head for where the step ended when taught.
         if self.heading is None:
             self.heading = s.theta
         left, right = s.values.get("wall.left"), s.values.get("wall.right")
@@ -115,6 +229,9 @@ class Controller:
         if left is not None and right is not None and max(left, right) <= 1.5 * taught:
             self.heading = s.theta
             return self.speed, clip(K_CORRIDOR * (left - right), MAX_TURN)
+        place = self.end_place()
+        if place is not None:
+            return heading_to(s, place[0], place[1], self.speed)
         return self.speed, clip(-K_BEARING * wrap(s.theta - self.heading), MAX_TURN)
 
     def _wall(self, s: TrackSample, side: str) -> tuple[float, float]:
@@ -122,25 +239,28 @@ class Controller:
         target = float(self.step.params.get(f"wall.{side}", 0.5))
         clearance = s.values.get(f"wall.{side}")
         front = s.values.get("wall.front")
+        turned = 0.0 if self._last_theta is None else abs(wrap(s.theta - self._last_theta))
+        self._last_theta = s.theta
         # A wall ahead nearer than the taught clearance is the next wall to follow: turn
         # now, so that it ends up at that clearance once on the side.
         if front is not None and front < max(FRONT_STOP, min(target, FRONT_TURN_MAX)):
             return 0.1, -sign * MAX_TURN  # a wall ahead: turn away from the followed one
         if clearance is None:
-            return self.speed * 0.7, sign * 0.6  # lost it: curve toward that side
+            self.lost_turn += turned
+            place = self.end_place()
+            if self.lost_turn < LOST_TURN or place is None:
+                return self.speed * 0.7, sign * 0.6  # lost it: curve toward that side
+            return heading_to(s, place[0], place[1], self.speed)
+        self.lost_turn = 0.0
         return self.speed, clip(sign * K_WALL * (clearance - target), MAX_TURN)
 
-    def _approach(self, ctx: Context, target: str) -> tuple[float, float, bool]:
-        s = ctx.sample
+    def _approach(self, ctx: Context, wanted: str) -> tuple[float, float, bool]:
         stop = float(self.step.params.get("closest", 0.4))
-        wanted = box_id(target)
         seen = next((d for d in ctx.detections if d.object_id == wanted), None)
         if seen is None:
-            place = ctx.boxes.get(wanted)
-            if place is None:
-                return 0.0, 0.5, False  # search-turn
-            v, w = heading_to(s, place[0], place[1], self.speed)
-            return v, w, False
+            found = self._find(ctx, wanted)
+            return (*found, False) if found is not None else (0.0, SEARCH_SPIN, False)
+        self.search = None
         gap = seen.distance - stop
         if gap <= 0.005 and abs(seen.bearing) < 0.08:
             return 0.0, 0.0, True
@@ -153,7 +273,8 @@ class Controller:
 
 #: A sensed end event counts only once this fraction of the step's taught duration has
 #: passed: the left wall that ends a wall-follow "appears" at the doorway it was taught at,
-#: not at the first alcove. Gripper events are the teacher's own actions and count at once.
+#: not at the first alcove. Gripper events are the teacher's own actions and count at once,
+#: and so does a box's: where a box comes into view depends on where it stands now.
 MIN_FRACTION = 0.5
 
 
@@ -164,7 +285,9 @@ def fired(event: EndEvent, sample: TrackSample, t_start: float, duration: float)
     if event.feature == "gripper.holding":
         holding = 1.0 if sample.holding else 0.0
         return event.value is not None and holding == event.value
-    if sample.t - t_start < MIN_FRACTION * duration:
+    # A box coming into view is the event wherever it happens (the boxes may have moved).
+    box_appears = event.kind == "appear" and event.feature.startswith("object.")
+    if not box_appears and sample.t - t_start < MIN_FRACTION * duration:
         return False
     value = sample.values.get(event.feature)
     if event.kind == "appear":

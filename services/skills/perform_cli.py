@@ -3,9 +3,11 @@
 Each trial starts robot, features, segmenter and a labeling-only skills service
 in-process, with the boxes moved (``--move-boxes M``: each box by up to M metres in a
 seeded direction) and the start pose shifted (``--move-start M,DEG``), performs the task,
-and judges it: did the performance follow the taught behavior sequence (segmented and
-labeled like a demonstration), and, where there are boxes, does each stand beside the
-other of its colour. ``OUT/report.md`` shows taught and performed side by side.
+and judges it by the world's ground truth (:mod:`services.skills.verdict`), with the
+performed label sequence beside it. Every trial gets a row: one whose layout cannot be
+built, or that fails to run, is a failed trial with its reason, and the run goes on.
+``OUT/report.md`` shows taught and performed side by side; the exit code is 0 only if
+every trial passed the verdict.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from pathlib import Path
 from protocol.errors import ApprenticeError
 from protocol.session import stop_event
 from services.logs import add_log_level_argument, setup_logging
+from services.robot.config import RobotConfig
 from services.skills.task import load_task
 
 log = logging.getLogger("apprentice.skills")
@@ -60,12 +63,8 @@ def variation(
     world: str, seed: int, move_boxes: float, move_m: float, move_deg: float
 ) -> list[str]:
     """Robot flags placing the boxes and the start of trial ``seed`` (seeded, reproducible)."""
-    from services.robot.translate import sim_errors
-    from sim.worlds import load
-
     rng = random.Random(seed)
-    with sim_errors():  # an unknown world, as the project's error
-        base = load(world)
+    base = RobotConfig(world=world).build_world()
     args: list[str] = []
     for obj in base.objects:
         radius, angle = move_boxes * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
@@ -82,7 +81,8 @@ def variation(
 
 def main(argv: Sequence[str]) -> int:
     """Entry point of ``apprentice perform``."""
-    from services.skills.perform import perform_trial
+    # Zenoh, MuJoCo and matplotlib load only to perform, not for --help or a bad flag.
+    from services.skills.perform import failed_trial, perform_trial
     from services.skills.perform_report import write_report
 
     args = build_parser().parse_args(list(argv))
@@ -106,27 +106,29 @@ def main(argv: Sequence[str]) -> int:
     for n in range(args.trials):
         seed = args.seed + n
         robot_args = variation(task.world, seed, args.move_boxes, move_m, move_deg)
-        trial = perform_trial(
-            task,
-            args.store,
-            args.out / f"trial-{seed}",
-            seed=seed,
-            robot_args=robot_args,
-            segmenter_args=flags,
-            stop=stop,
-        )
+        if stop.is_set():
+            trial = failed_trial(seed, robot_args, task, "not run: the run was interrupted")
+        else:
+            trial = perform_trial(
+                task,
+                args.store,
+                args.out / f"trial-{seed}",
+                seed=seed,
+                robot_args=robot_args,
+                segmenter_args=flags,
+                stop=stop,
+            )
         trials.append(trial)
         p = trial.performance
         print(
-            f"trial {seed}: {p.steps_done}/{len(task.steps)} steps"
-            f"{' (' + p.failure + ')' if p.failure else ''}, follows the taught sequence: "
-            f"{'yes' if trial.follows else 'no'}"
-            + ("" if trial.paired is None else f", boxes paired: {'yes' if trial.paired else 'no'}")
+            f"trial {seed}: {'PASS' if trial.passed else 'FAIL'} by the world "
+            f"({trial.verdict.text()}); {p.steps_done}/{len(task.steps)} steps"
+            f"{' (' + p.failure + ')' if p.failure else ''}; follows the taught sequence: "
+            f"{'yes' if trial.follows else 'no'}",
+            flush=True,
         )
-        if stop.is_set():
-            break
     report = write_report(
         task, args.store, trials, args.out, " ".join(["apprentice perform", *argv])
     )
-    print(f"report: {report}")
-    return 0
+    print(f"report: {report}: {sum(t.passed for t in trials)} of {len(trials)} passed")
+    return 0 if all(t.passed for t in trials) else 1

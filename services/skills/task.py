@@ -29,7 +29,9 @@ from pathlib import Path
 import msgspec
 
 from protocol.errors import ApprenticeError
+from services.robot.performance import world_map
 from services.skills.repertoire import DemoRecord, Repertoire
+from services.skills.taught import TaughtLayout, situation_of, taught_layout
 from services.skills.track import Track, TrackSample, feature_color, read_track
 
 FORMAT = "apprentice-task"
@@ -78,6 +80,8 @@ class Task(msgspec.Struct):
     steps: list[Step]
     #: The salient features the demonstrations recorded (a performance records them too).
     features: list[str] = []
+    #: What the demonstrations showed of the world (the map a performance may use).
+    layout: TaughtLayout | None = None
     format: str = FORMAT
     version: int = 1
 
@@ -193,6 +197,7 @@ def steps_of(
         stretch = track.between(t0, t1)
         params = params_of(name, stretch)
         params["duration"] = round(t1 - t0, 2)
+        params.update(situation_of(stretch))
         step = Step(
             behavior=bid,
             name=name,
@@ -309,22 +314,21 @@ def build_task(
             f"{', '.join(by_id) or 'none yet'}"
         )
     root = Path(store) if store is not None else (repertoire.path or Path(".")).parent
-    sequences = []
-    worlds = set()
-    for demo_id in demo_ids:
-        record = by_id[demo_id]
-        worlds.add(record.world)
-        sequences.append(steps_of(record, read_track(root / record.track), repertoire))
+    records = [by_id[d] for d in demo_ids]
+    worlds = {r.world for r in records}
     if len(worlds) > 1:
         raise ApprenticeError(
             f"demonstrations of one task must share a world, got {', '.join(sorted(worlds))}"
         )
+    tracks = [read_track(root / r.track) for r in records]
+    world = worlds.pop()
     return Task(
-        name=name or by_id[demo_ids[0]].name or demo_ids[0],
-        world=worlds.pop(),
+        name=name or records[0].name or demo_ids[0],
+        world=world,
         demonstrations=list(demo_ids),
-        steps=merge(sequences),
-        features=list(by_id[demo_ids[0]].salient),
+        steps=merge([steps_of(r, t, repertoire) for r, t in zip(records, tracks, strict=True)]),
+        features=list(records[0].salient),
+        layout=taught_layout(world_map(world), records, tracks),
     )
 
 

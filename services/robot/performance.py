@@ -1,0 +1,110 @@
+"""A robot run for a performance: a taught map, and the ground truth written at the end.
+
+A performing robot knows only what it could know. With ``--taught-map FILE`` the map it
+serves carries the boxes where the demonstrations left them (the layout recorded in the
+task model), not where the simulation has them now: a box moved since is found by the
+camera or not at all.
+
+With ``--truth-out FILE`` the robot writes, when it stops, what really happened: every
+box's centre ``(x, y, z)`` and its resting height, the held box, the gripper, and the
+true path at 10 Hz. It is written once, after the fact, for judging a performance (the
+one place the simulator's object positions are read by anyone but the simulator).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+from typing import Any
+
+import msgspec
+
+from protocol.errors import ApprenticeError
+from protocol.messages import MapObject, WorldMap
+from services.robot.config import RobotConfig
+from services.robot.translate import wire_map
+from sim.robot import GRASP_OFFSET
+from sim.simulation import Simulation
+
+log = logging.getLogger("apprentice.robot")
+
+__all__ = ["GRASP_OFFSET", "Truth", "load_taught_map", "save_taught_map", "world_map"]
+
+#: True path samples kept at most (an hour at 10 Hz).
+MAX_PATH = 36_000
+
+
+def world_map(world: str, robot: str = "r1") -> WorldMap:
+    """The map a robot publishes at the start in ``world`` (its boxes where it puts them)."""
+    return wire_map(robot, RobotConfig(world=world, robot=robot).build_world())
+
+
+def world_boxes(world: str, params: dict[str, Any] | None = None) -> list[MapObject]:
+    """The boxes of ``world`` built with ``params`` (raises, naming the bad parameter)."""
+    config = RobotConfig(world=world, world_params=dict(params or {}))
+    return list(wire_map("r1", config.build_world()).objects)
+
+
+def load_taught_map(path: Path) -> tuple[MapObject, ...]:
+    """The boxes of a taught-map file: a JSON list of ``{object_id, color, x, y, size}``."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise ApprenticeError(f"cannot read taught map {path}: {exc}") from None
+    try:
+        return tuple(msgspec.json.decode(data, type=list[MapObject]))
+    except (msgspec.ValidationError, msgspec.DecodeError) as exc:
+        raise ApprenticeError(
+            f"{path}: expected a JSON list of boxes {{object_id, color, x, y, size}}: {exc}"
+        ) from None
+
+
+def save_taught_map(objects: list[MapObject], path: Path) -> None:
+    """Write a taught-map file (what :func:`load_taught_map` reads)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(msgspec.json.encode(objects))
+
+
+def check_taught_map(objects: tuple[MapObject, ...], sim: Simulation) -> None:
+    """Refuse a taught map naming a box this world does not have."""
+    known = {b.object_id for b in sim.world.objects}
+    unknown = [o.object_id for o in objects if o.object_id not in known]
+    if unknown:
+        raise ApprenticeError(
+            f"taught map names boxes this world does not have: {', '.join(unknown)} "
+            f"(world {sim.world.name} has {', '.join(sorted(known)) or 'none'})"
+        )
+
+
+class Truth:
+    """Keeps the true path; writes the world's final state when the robot stops."""
+
+    def __init__(self, sim: Simulation, path: Path) -> None:
+        self.path = Path(path)
+        self.rest = {k: v[2] for k, v in sim.object_positions().items()}
+        self.poses: list[tuple[float, float, float]] = []
+
+    def tick(self, sim: Simulation) -> None:
+        """Keep the true position at this tick."""
+        if len(self.poses) < MAX_PATH:
+            pose = sim.pose_tuple()
+            self.poses.append((round(sim.t, 3), round(pose[0], 4), round(pose[1], 4)))
+
+    def write(self, sim: Simulation) -> None:
+        """Write the ground truth (never raises: a failed write is logged)."""
+        gripper = sim.gripper.status()
+        truth: dict[str, Any] = {
+            "t": sim.t,
+            "boxes": {k: [round(c, 4) for c in v] for k, v in sim.object_positions().items()},
+            "rest_z": {k: round(z, 4) for k, z in self.rest.items()},
+            "holding": gripper.holding,
+            "open": gripper.open,
+            "raised": gripper.raised,
+            "path": self.poses,
+        }
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.path.write_text(json.dumps(truth) + "\n")
+        except OSError as exc:
+            log.error("could not write the ground truth to %s: %s", self.path, exc)
