@@ -77,18 +77,49 @@ def test_seeded_variations() -> None:
     ]
 
 
-@pytest.mark.slow
-def test_a_taught_hallway_is_performed_and_segmented_like_it(tmp_path: Path) -> None:
-    store = tmp_path / "store"
-    teach(["clockwise"], store)
+def taught_task(scenario: str, store: Path) -> Task:
+    """Teach ``scenario`` into ``store``; its task model."""
+    teach([scenario], store)
     rep = Repertoire.load(store / "repertoire.json")
-    task = build_task(rep, ["r1-clockwise"], store=store)
+    return build_task(rep, [f"r1-{scenario}"], store=store)
+
+
+@pytest.mark.slow
+def test_a_route_cut_short_fails_the_worlds_verdict(tmp_path: Path) -> None:
+    store = tmp_path / "store"
+    task = taught_task("clockwise", store)
     assert [s.name for s in task.steps] == ["corridor-follow", "wall-follow-right"]
-    # A person may edit the model: perform only 12 s of the room, to keep the test short.
-    task.steps[-1].params["duration"] = 12.0
-    trial = perform_trial(task, store, tmp_path / "trial")
-    assert trial.performance.failure == "" and trial.performance.steps_done == 2
-    assert trial.performed == ["corridor-follow", "wall-follow-right"] and trial.follows
+    assert task.layout is not None and len(task.layout.landmarks["r1-clockwise"]) >= 4
+    # Cut short: only the hallway is performed; the room's corners are never reached.
+    task.steps = task.steps[:1]
+    trial = perform_trial(task, store, tmp_path / "trial", robot_args=["--start", "0.9,1.6,170"])
+    assert trial.performance.failure == "" and trial.performance.steps_done == 1
     xs = [x for _, x, _ in trial.performance.path]
-    assert max(xs) > 5.0  # out of the hallway (it ends at x = 4.5) into the room
+    assert xs[-1] > 4.0  # turned round from the start and went down the hallway
+    assert not trial.passed and "landmark 2 of" in trial.verdict.text()
     assert (tmp_path / "trial" / "trial.json").exists()
+
+
+@pytest.mark.slow
+def test_a_moved_box_is_found_by_camera_and_a_missing_put_down_fails(tmp_path: Path) -> None:
+    store = tmp_path / "store"
+    task = taught_task("pick-and-place", store)
+    assert task.layout is not None and task.layout.spacing
+    task.steps = task.steps[:3]  # take red-1, carry it, put it down by red-2
+    taught = task.layout.place("red-1")
+    assert taught is not None
+    # red-1 stands 0.9 m from where it was taught: no map the robot can read shows it.
+    moved = ["--world-param", f"red_1=[{taught[0]:.2f},{taught[1] + 0.9:.2f}]"]
+    trial = perform_trial(task, store, tmp_path / "moved", robot_args=moved)
+    assert trial.performance.steps_done == 3, trial.performance.failure
+    assert any(n.startswith("red-1 seen at") for n in trial.performance.notes)
+    failed = " ".join(trial.verdict.failed)
+    assert "red-1" not in failed and "red pair" not in failed and "gripper" not in failed
+    assert abs(float(trial.verdict.measured["red"]) - task.layout.spacing["red"]) <= 0.15
+    # The final put-down removed: the box stays held in the air, and the verdict says so.
+    task.steps[-1].then = []
+    trial = perform_trial(task, store, tmp_path / "held", robot_args=moved)
+    assert not trial.passed
+    assert (
+        "red-1 is held" in trial.verdict.failed and "the gripper is closed" in trial.verdict.failed
+    )

@@ -20,6 +20,7 @@ import logging
 import queue
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import zenoh
@@ -124,8 +125,8 @@ class Inputs:
 class Driver:
     """One performance on one session: sends commands, takes in the ticks."""
 
-    def __init__(self, session: zenoh.Session, robot: str) -> None:
-        self.session, self.robot = session, robot
+    def __init__(self, session: zenoh.Session, robot: str, stop: threading.Event) -> None:
+        self.session, self.robot, self.stop = session, robot, stop
         self.inputs = Inputs(session, robot)
         self.velocity_key = keys.velocity_cmd_key(robot)
         self.sample: TrackSample | None = None
@@ -178,6 +179,8 @@ def _situate(driver: Driver, step: Step, n: int) -> str:
     assert driver.sample is not None
     t0 = driver.sample.t
     while True:
+        if driver.stop.is_set():
+            return "stopped"
         v, w = situate.update(driver.sample)
         if situate.phase == "done":
             return ""
@@ -202,6 +205,9 @@ def _run_step(driver: Driver, task: Task, n: int, ctrl: Controller, result: Perf
     limit = STEP_TIMEOUT_FACTOR * float(step.params.get("duration", 10.0)) + 15.0
     reached = False
     while not ending.update(driver.sample):
+        if driver.stop.is_set():
+            result.failure = "stopped"
+            return False
         if driver.sample.t - ending.t0 > limit:
             result.failure = f"step {n + 1} ({step.name}) did not end within {limit:.0f} s"
             return False
@@ -227,10 +233,19 @@ def _run_step(driver: Driver, task: Task, n: int, ctrl: Controller, result: Perf
 
 
 def drive(
-    session: zenoh.Session, task: Task, robot: str, name: str, stop: threading.Event
+    session: zenoh.Session,
+    task: Task,
+    robot: str,
+    name: str,
+    stop: threading.Event,
+    progress: Callable[[int, Step], None] | None = None,
 ) -> Performance:
-    """Perform ``task`` with the robot ``robot`` on ``session`` (module docstring)."""
-    driver = Driver(session, robot)
+    """Perform ``task`` with the robot ``robot`` on ``session`` (module docstring).
+
+    ``progress(n, step)`` is called as step ``n`` (1-based) begins. ``stop`` is looked at
+    every tick; on the way out the robot is sent a standstill command.
+    """
+    driver = Driver(session, robot, stop)
     try:
         driver.inputs.recorder.set_map(query_map(session, robot, timeout=30.0))
         command = DemoCommand(action="start", features=task.features or None, name=name)
@@ -251,6 +266,8 @@ def drive(
             nxt = str(later[0].params["target"]) if later else None
             ctrl = Controller(step, nxt, after_drop, estimates=estimates)
             log.info("step %d: %s", n + 1, step.text)
+            if progress is not None:
+                progress(n + 1, step)
             ok = _run_step(driver, task, n, ctrl, result)
             result.notes += ctrl.notes
             if not ok:
@@ -262,4 +279,8 @@ def drive(
         result.path = driver.path
         return result
     finally:
+        try:  # the robot brakes by itself once this lapses; say so at once all the same
+            request(session, driver.velocity_key, VelocityCommand(v=0.0, omega=0.0, duration=TICK))
+        except Exception as exc:  # a closing session: never mask the performance's own error
+            log.warning("the last standstill command failed: %s", exc)
         driver.inputs.close()

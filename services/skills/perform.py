@@ -39,6 +39,8 @@ from services.skills.verdict import Verdict, judge, read_truth
 
 log = logging.getLogger("apprentice.skills")
 
+__all__ = ["Performance", "Trial", "drive", "failed_trial", "perform_trial", "taught_sequence"]
+
 
 def taught_sequence(task: Task, repertoire: Repertoire | None = None) -> list[str]:
     """The task's behaviors, consecutive repeats joined, by their current names.
@@ -99,7 +101,7 @@ def failed_trial(seed: int, robot_args: Sequence[str], task: Task, reason: str) 
     return Trial(
         seed,
         tuple(robot_args),
-        Performance(steps_done=0, failure=reason),
+        Performance(steps_done=0, failure="not run"),
         taught_sequence(task),
         [],
         Verdict("route" if not (task.layout and task.layout.spacing) else "boxes", False, [reason]),

@@ -13,6 +13,7 @@ every trial passed the verdict.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import math
 import random
@@ -22,6 +23,7 @@ from pathlib import Path
 from protocol.errors import ApprenticeError
 from protocol.session import stop_event
 from services.logs import add_log_level_argument, setup_logging
+from services.robot import cli as robot_cli
 from services.robot.config import RobotConfig
 from services.skills.task import load_task
 
@@ -79,10 +81,19 @@ def variation(
     return args if move_boxes > 0 or move_m > 0 or move_deg > 0 else []
 
 
+def check_layout(world: str, robot_args: Sequence[str]) -> str:
+    """Why the robot could not build this trial's layout ('' if it can)."""
+    try:
+        robot_cli.config_from_args(robot_cli.parser().parse_args(["--world", world, *robot_args]))
+    except ApprenticeError as exc:
+        return f"the layout cannot be built: {exc}"
+    return ""
+
+
 def main(argv: Sequence[str]) -> int:
     """Entry point of ``apprentice perform``."""
     # Zenoh, MuJoCo and matplotlib load only to perform, not for --help or a bad flag.
-    from services.skills.perform import failed_trial, perform_trial
+    from services.skills.perform import failed_trial, perform_trial, trial_json
     from services.skills.perform_report import write_report
 
     args = build_parser().parse_args(list(argv))
@@ -106,8 +117,13 @@ def main(argv: Sequence[str]) -> int:
     for n in range(args.trials):
         seed = args.seed + n
         robot_args = variation(task.world, seed, args.move_boxes, move_m, move_deg)
-        if stop.is_set():
-            trial = failed_trial(seed, robot_args, task, "not run: the run was interrupted")
+        unbuildable = check_layout(task.world, robot_args)
+        if stop.is_set() or unbuildable:
+            reason = unbuildable or "not run: the run was interrupted"
+            trial = failed_trial(seed, robot_args, task, reason)
+            trial_dir = args.out / f"trial-{seed}"
+            trial_dir.mkdir(parents=True, exist_ok=True)
+            (trial_dir / "trial.json").write_text(json.dumps(trial_json(trial), indent=1) + "\n")
         else:
             trial = perform_trial(
                 task,
@@ -121,8 +137,8 @@ def main(argv: Sequence[str]) -> int:
         trials.append(trial)
         p = trial.performance
         print(
-            f"trial {seed}: {'PASS' if trial.passed else 'FAIL'} by the world "
-            f"({trial.verdict.text()}); {p.steps_done}/{len(task.steps)} steps"
+            f"trial {seed}: {'PASS' if trial.passed else 'FAIL'} ({trial.verdict.text()}); "
+            f"{p.steps_done}/{len(task.steps)} steps"
             f"{' (' + p.failure + ')' if p.failure else ''}; follows the taught sequence: "
             f"{'yes' if trial.follows else 'no'}",
             flush=True,

@@ -109,7 +109,8 @@ def _figure(
     for ax in (left, right):
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, loc="best")
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=6, loc="best")
     fig.tight_layout()
     fig.savefig(path, dpi=90)
     plt.close(fig)
