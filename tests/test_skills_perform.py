@@ -8,9 +8,11 @@ from pathlib import Path
 import pytest
 
 from protocol.messages import Detection
+from services.robot.config import RobotConfig
+from services.robot.performance import start_clearance
 from services.skills.controllers import MIN_FRACTION, Context, Controller, fired
 from services.skills.perform import perform_trial, taught_sequence
-from services.skills.perform_cli import variation
+from services.skills.perform_cli import START_MARGIN, variation
 from services.skills.repertoire import Repertoire
 from services.skills.task import EndEvent, Step, Task, build_task
 from services.skills.teach import teach
@@ -22,10 +24,13 @@ def sample(t: float = 0.0, holding: str | None = None, **values: float | None) -
 
 
 def test_end_events_fire_on_their_feature_and_not_too_early() -> None:
-    appear = EndEvent("object.red.2", "appear")
-    assert not fired(appear, sample(1.0, **{"object.red.2": 3.0}), 0.0, 10.0)  # too early
-    assert fired(appear, sample(MIN_FRACTION * 10.0, **{"object.red.2": 3.0}), 0.0, 10.0)
-    assert not fired(appear, sample(9.0, **{"object.red.2": None}), 0.0, 10.0)
+    appear = EndEvent("wall.left", "appear")
+    assert not fired(appear, sample(1.0, **{"wall.left": 3.0}), 0.0, 10.0)  # too early
+    assert fired(appear, sample(MIN_FRACTION * 10.0, **{"wall.left": 3.0}), 0.0, 10.0)
+    assert not fired(appear, sample(9.0, **{"wall.left": None}), 0.0, 10.0)
+    box = EndEvent("object.red.2", "appear")  # a box in view: wherever, whenever
+    assert fired(box, sample(1.0, **{"object.red.2": 3.0}), 0.0, 10.0)
+    assert not fired(box, sample(9.0, **{"object.red.2": None}), 0.0, 10.0)
     gone = EndEvent("wall.left", "disappear")
     assert fired(gone, sample(9.0, **{"wall.left": None}), 0.0, 10.0)
     below = EndEvent("wall.front", "below", 0.5)
@@ -70,6 +75,11 @@ def test_seeded_variations() -> None:
     x, y = (float(c) for c in red.removeprefix("red_1=[").removesuffix("]").split(","))
     assert math.dist((x, y), (2.0, 2.4)) <= 0.5 + 1e-3
     assert variation("single-room", 0, 0.0, 0.0, 0.0) == []
+    world = RobotConfig(world="single-room").build_world()
+    for seed in range(30):  # a start the body cannot turn at (inside a wall) is drawn again
+        start = variation("single-room", seed, 0.0, 0.5, 180)[-1]
+        x, y, _ = (float(c) for c in start.split(","))
+        assert start_clearance(world, x, y) >= START_MARGIN
     assert taught_sequence(Task("t", "w", [], [step("a"), step("a"), step("b"), step("a")])) == [
         "a",
         "b",

@@ -5,7 +5,14 @@ from __future__ import annotations
 import math
 
 from protocol.messages import Bounds, MapObject, Pose2D, WorldMap
-from services.skills.controllers import NEAR_PLACE, SEARCH_SPIN, Context, Controller, Search
+from services.skills.controllers import (
+    MAX_TURN,
+    NEAR_PLACE,
+    SEARCH_SPIN,
+    Context,
+    Controller,
+    Search,
+)
 from services.skills.repertoire import DemoRecord, SegmentRecord
 from services.skills.signature import Signature
 from services.skills.stepping import ARRIVE_RADIUS, Ending, Situate
@@ -122,6 +129,16 @@ def test_a_step_situates_by_turning_to_its_taught_heading_and_walls() -> None:
         if lost.phase == "failed":
             break
     assert lost.phase == "failed" and "wall.left, wall.right" in lost.describe()
+    wedged = Situate(step)  # facing a wall it touches: the turn makes no headway
+    outs = [
+        wedged.update(at(i * 0.1, 0.3, 1.8, theta=math.pi, **{"wall.front": 0.0}))
+        for i in range(12)
+    ]
+    assert (
+        outs[0][0] == 0.0
+        and abs(outs[0][1]) == MAX_TURN
+        and any(v < 0 and w == 0.0 for v, w in outs)
+    )  # backs off
 
 
 def test_a_box_not_at_its_taught_place_is_searched_for_with_the_camera() -> None:

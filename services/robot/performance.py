@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 from pathlib import Path
 from typing import Any
 
@@ -24,12 +25,21 @@ from protocol.errors import ApprenticeError
 from protocol.messages import MapObject, WorldMap
 from services.robot.config import RobotConfig
 from services.robot.translate import wire_map
-from sim.robot import GRASP_OFFSET
+from sim.robot import GRASP_OFFSET, HALF_LENGTH, HALF_WIDTH
 from sim.simulation import Simulation
+from sim.worlds.base import World
 
 log = logging.getLogger("apprentice.robot")
 
-__all__ = ["GRASP_OFFSET", "Truth", "load_taught_map", "save_taught_map", "world_map"]
+__all__ = [
+    "BODY_RADIUS",
+    "GRASP_OFFSET",
+    "Truth",
+    "load_taught_map",
+    "save_taught_map",
+    "start_clearance",
+    "world_map",
+]
 
 #: True path samples kept at most (an hour at 10 Hz).
 MAX_PATH = 36_000
@@ -44,6 +54,23 @@ def world_boxes(world: str, params: dict[str, Any] | None = None) -> list[MapObj
     """The boxes of ``world`` built with ``params`` (raises, naming the bad parameter)."""
     config = RobotConfig(world=world, world_params=dict(params or {}))
     return list(wire_map("r1", config.build_world()).objects)
+
+
+#: The robot's body reaches this far from its axle centre (the chassis' half diagonal), m.
+BODY_RADIUS = math.hypot(HALF_LENGTH, HALF_WIDTH)
+
+
+def start_clearance(world: World, x: float, y: float) -> float:
+    """How far the robot's body at ``(x, y)`` (any heading) stays off every wall, pillar
+    and box of ``world``, m (negative: it would overlap one)."""
+    gaps = []
+    for w in world.walls:
+        dx, dy = w.x2 - w.x1, w.y2 - w.y1
+        u = max(0.0, min(1.0, ((x - w.x1) * dx + (y - w.y1) * dy) / ((dx * dx + dy * dy) or 1.0)))
+        gaps.append(math.dist((x, y), (w.x1 + u * dx, w.y1 + u * dy)) - w.thickness / 2)
+    gaps += [math.dist((x, y), (o.x, o.y)) - o.radius for o in world.obstacles]
+    gaps += [math.dist((x, y), (b.x, b.y)) - b.size / math.sqrt(2) for b in world.objects]
+    return min(gaps, default=math.inf) - BODY_RADIUS
 
 
 def load_taught_map(path: Path) -> tuple[MapObject, ...]:

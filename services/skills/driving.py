@@ -187,7 +187,7 @@ def _situate(driver: Driver, step: Step, n: int) -> str:
         if situate.phase == "failed" or driver.sample.t - t0 > 30.0:
             return (
                 f"step {n + 1} ({step.name}): its taught start situation ({situate.describe()}) "
-                "was not found turning a full circle"
+                "was not found (a full circle turned, or 30 s)"
             )
         driver.tick(v, w)
 

@@ -13,6 +13,7 @@ every trial passed the verdict.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import math
@@ -25,9 +26,14 @@ from protocol.session import stop_event
 from services.logs import add_log_level_argument, setup_logging
 from services.robot import cli as robot_cli
 from services.robot.config import RobotConfig
+from services.robot.performance import start_clearance
 from services.skills.task import load_task
 
 log = logging.getLogger("apprentice.skills")
+
+#: A drawn start must leave the robot's body this far off everything (m); draws at most.
+START_MARGIN = 0.03
+START_DRAWS = 100
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -64,19 +70,29 @@ def build_parser() -> argparse.ArgumentParser:
 def variation(
     world: str, seed: int, move_boxes: float, move_m: float, move_deg: float
 ) -> list[str]:
-    """Robot flags placing the boxes and the start of trial ``seed`` (seeded, reproducible)."""
+    """Robot flags placing the boxes and the start of trial ``seed`` (seeded, reproducible).
+
+    A start where the robot's body would touch a wall, pillar or box is no start: it is
+    drawn again (up to :data:`START_DRAWS` times).
+    """
     rng = random.Random(seed)
     base = RobotConfig(world=world).build_world()
     args: list[str] = []
+    boxes = []
     for obj in base.objects:
         radius, angle = move_boxes * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
         x, y = obj.x + radius * math.cos(angle), obj.y + radius * math.sin(angle)
+        boxes.append(dataclasses.replace(obj, x=x, y=y))
         args += ["--world-param", f"{obj.object_id.replace('-', '_')}=[{x:.3f},{y:.3f}]"]
     if move_m > 0 or move_deg > 0:
         s = base.start
-        radius, angle = move_m * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
-        theta = math.degrees(s.theta) + rng.uniform(-move_deg, move_deg)
-        x, y = s.x + radius * math.cos(angle), s.y + radius * math.sin(angle)
+        placed = dataclasses.replace(base, objects=tuple(boxes))
+        for _ in range(START_DRAWS):
+            radius, angle = move_m * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
+            theta = math.degrees(s.theta) + rng.uniform(-move_deg, move_deg)
+            x, y = s.x + radius * math.cos(angle), s.y + radius * math.sin(angle)
+            if start_clearance(placed, x, y) >= START_MARGIN:
+                break
         args += ["--start", f"{x:.3f},{y:.3f},{theta:.2f}"]
     return args if move_boxes > 0 or move_m > 0 or move_deg > 0 else []
 

@@ -4,7 +4,8 @@
 (one that follows walls or open space, not a box) runs, the robot turns on the spot to
 the heading the step began with when taught, and checks the walls it began with (within
 the laser's side reach). If they do not hold there, it turns a full circle and starts at
-the first heading within a quarter turn of the taught one where they do. A step whose
+the first heading within a quarter turn of the taught one where they do. A turn that a
+wall blocks (the body touching it) is freed by moving off that wall first. A step whose
 situation is not found in that circle ends the performance, saying so. A step that
 goes to a box situates itself: its controller turns and searches until the camera sees
 the box (:class:`services.skills.controllers.Search`).
@@ -33,6 +34,15 @@ ARRIVE_FRACTION = 0.5
 EVENT_RADIUS = 1.0
 #: Situated: the heading within this of the taught start heading (rad).
 HEADING_TOL = 0.25
+#: A turn on the spot that came less than BLOCKED_TURN (rad) nearer its heading in
+#: BLOCKED_TICKS ticks is blocked by a wall the body touches: the robot moves FREE_TICKS
+#: ticks at FREE_SPEED (m/s) away from it (backwards if a wall is nearer ahead than
+#: FREE_FRONT m), then turns again.
+BLOCKED_TICKS = 10
+BLOCKED_TURN = 0.05
+FREE_TICKS = 6
+FREE_SPEED = 0.15
+FREE_FRONT = 0.4
 
 
 def place(step: Step, prefix: str) -> tuple[float, float] | None:
@@ -69,6 +79,9 @@ class Situate:
     phase: str = "turn"  # turn -> sweep -> done | failed
     spun: float = 0.0
     last_theta: float | None = None
+    #: Heading errors of the last ticks spent turning; ticks left of freeing a blocked turn.
+    recent: list[float] = field(default_factory=list)
+    freeing: int = 0
 
     def holds(self, s: TrackSample) -> bool:
         """Whether the walls the step began with are within reach now."""
@@ -87,6 +100,8 @@ class Situate:
             self.phase = "done"
             return 0.0, 0.0
         err = wrap(h0 - s.theta)
+        if self.freeing > 0 or (self.phase == "turn" and self._blocked(abs(err))):
+            return self._free(s)
         if self.phase == "turn":
             if abs(err) > HEADING_TOL:
                 return 0.0, clip(K_BEARING * err, MAX_TURN)
@@ -104,6 +119,22 @@ class Situate:
             self.phase = "failed"
             return 0.0, 0.0
         return 0.0, SEARCH_SPIN
+
+    def _blocked(self, err: float) -> bool:
+        """Whether turning on the spot has made no headway for a second (a wall touches)."""
+        self.recent = [*self.recent[-(BLOCKED_TICKS - 1) :], err]
+        if len(self.recent) < BLOCKED_TICKS or err <= HEADING_TOL:
+            return False
+        if self.recent[0] - self.recent[-1] >= BLOCKED_TURN:
+            return False
+        self.freeing, self.recent = FREE_TICKS, []
+        return True
+
+    def _free(self, s: TrackSample) -> tuple[float, float]:
+        """Move off the wall that blocks the turn: back away from one just ahead, else on."""
+        self.freeing -= 1
+        front = s.values.get("wall.front")
+        return (-FREE_SPEED if front is not None and front < FREE_FRONT else FREE_SPEED), 0.0
 
 
 @dataclass
