@@ -12,9 +12,9 @@ from services.robot.config import RobotConfig
 from services.robot.performance import start_clearance
 from services.skills.controllers import MIN_FRACTION, Context, Controller, fired
 from services.skills.perform import perform_trial, taught_sequence
-from services.skills.perform_cli import START_MARGIN, variation
+from services.skills.perform_cli import START_MARGIN, main, variation
 from services.skills.repertoire import Repertoire
-from services.skills.task import EndEvent, Step, Task, build_task
+from services.skills.task import EndEvent, Step, Task, build_task, save_task
 from services.skills.teach import teach
 from services.skills.track import TrackSample
 
@@ -133,3 +133,19 @@ def test_a_moved_box_is_found_by_camera_and_a_missing_put_down_fails(tmp_path: P
     assert (
         "red-1 is held" in trial.verdict.failed and "the gripper is closed" in trial.verdict.failed
     )
+
+
+def test_layouts_that_cannot_be_built_are_failed_trials_and_the_run_finishes(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    task = Task("t", "pick-and-place", ["d"], [step("approach-red", target="object.red.1")])
+    save_task(task, tmp_path / "task.json")
+    out = tmp_path / "out"
+    argv = [str(tmp_path / "task.json"), "--store", str(tmp_path / "store"), "--out", str(out)]
+    code = main([*argv, "--trials", "3", "--move-boxes", "40"])  # boxes far outside the room
+    assert code == 1
+    printed = capsys.readouterr().out
+    assert printed.count("FAIL (the layout cannot be built: ") == 3
+    rows = [line for line in (out / "report.md").read_text().splitlines() if line.startswith("| ")]
+    assert len(rows) == 1 + 3  # the header and one row per trial
+    assert all((out / f"trial-{n}" / "trial.json").exists() for n in range(3))

@@ -41,8 +41,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="apprentice perform",
         description="Perform a task model (apprentice skills task --out FILE) with reactive "
-        "controllers through the robot service, segment and label the performance, and judge "
-        "it against what was taught.",
+        "controllers through the robot service, from the robot's own senses and the taught map; "
+        "judge each trial by the world's ground truth afterwards, with the segmented, labeled "
+        "performance beside it. Exit code 0 only if every trial passed.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     parser.add_argument("task", type=Path, help="task model file (JSON)")
