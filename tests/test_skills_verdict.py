@@ -89,6 +89,10 @@ def test_the_taught_layout_comes_from_the_gripper_track_and_the_published_map() 
     assert layout.place("red-1") == (2.0, 2.0) and layout.place("red-2") == (5.0, 2.0)
     assert math.isclose(layout.spacing["red"], 0.3, abs_tol=0.01)
     assert layout.landmarks["d"][-1] == (4.2, 2.0)
+    # Seen by the camera just after the release, 0.44 ahead: it slid on being lowered.
+    seen = Track(track.header, [*samples, at(3.1, 4.2, 2.0, **{"object.red.1": 0.44})])
+    slid = taught_layout(world_map, [record], [seen])
+    assert math.isclose(slid.spacing["red"], 5.0 - 4.2 - 0.44, abs_tol=0.01)
     turn = [at(0.1 * i, i * 0.1, 0.0) for i in range(10)]
     turn += [at(1.0 + 0.1 * i, 1.0, 0.1 * i, theta=math.pi / 2) for i in range(10)]
     assert (1.0, 0.0) in landmarks_of(record, Track(track.header, turn))  # the corner

@@ -6,8 +6,9 @@ When a task is built, :func:`taught_layout` records, from the demonstrations:
 - ``boxes``: the map the robot published for the demonstrations' world (walls fixed,
   boxes where the world places them), each box the teacher took placed where the track
   shows it was taken (the pose at the grasp, :data:`GRASP_OFFSET` ahead of the axle);
-- ``placed`` and ``spacing``: where each carried box was put down, and how far it then
-  stood from the other box of its colour (median over the demonstrations);
+- ``placed`` and ``spacing``: where each carried box was put down (where the camera saw
+  it just after the release), and how far it then stood from the other box of its colour
+  (median over the demonstrations);
 - ``landmarks``: per demonstration, the path position at each segment boundary (where a
   taught behavior ended and the next began), at each corner of its path and at its end:
   the route a verdict checks.
@@ -26,12 +27,15 @@ from collections.abc import Sequence
 import msgspec
 
 from protocol.messages import MapObject, WorldMap
+from services.features.registry import object_feature_name
 from services.robot.performance import GRASP_OFFSET
 from services.skills.repertoire import DemoRecord
 from services.skills.track import Track, TrackSample
 
 #: Segments shorter than this (s) are no landmark (as the task model joins them).
 MIN_SEGMENT = 1.0
+#: A box let go and seen by the camera this soon after (s) is placed where it was seen.
+SEEN_AFTER = 1.0
 #: A turn of the taught path by this much since the last landmark is a landmark (rad).
 CORNER = math.radians(80)
 
@@ -63,14 +67,28 @@ def ahead(sample: TrackSample, distance: float = GRASP_OFFSET) -> tuple[float, f
 
 
 def _handled(track: Track) -> tuple[dict[str, tuple[float, float]], dict[str, tuple[float, float]]]:
-    """Where each box was taken and where it was put down, by the gripper's track."""
+    """Where each box was taken and where it was put down, by the gripper's track.
+
+    A box let go is seen again straight ahead (it stands between the open paddles): its
+    place is where the camera put it within :data:`SEEN_AFTER` s of the release (it may
+    have slid on being lowered); unseen, it is taken to be :data:`GRASP_OFFSET` ahead.
+    """
     taken: dict[str, tuple[float, float]] = {}
     put: dict[str, tuple[float, float]] = {}
-    for before, after in zip(track.samples, track.samples[1:], strict=False):
+    samples = track.samples
+    for i, (before, after) in enumerate(itertools.pairwise(samples)):
         if after.holding and before.holding != after.holding:
             taken.setdefault(after.holding, ahead(after))
         if before.holding and after.holding != before.holding:
-            put[before.holding] = ahead(before)
+            box, feature = before.holding, object_feature_name(before.holding)
+            put[box] = ahead(before)
+            for later in samples[i + 1 :]:
+                if later.t - after.t > SEEN_AFTER:
+                    break
+                seen = later.values.get(feature)
+                if seen is not None:
+                    put[box] = ahead(later, seen)
+                    break
     return taken, put
 
 
