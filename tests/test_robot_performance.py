@@ -15,8 +15,9 @@ from protocol.bus import wait_for_map
 from protocol.errors import ApprenticeError
 from protocol.messages import MapObject
 from services.robot.config import RobotConfig
-from services.robot.performance import load_taught_map, save_taught_map, world_map
+from services.robot.performance import load_taught_map, save_taught_map
 from services.robot.service import run
+from services.robot.worlds import layout
 
 Peers = Callable[[], zenoh.Session]
 
@@ -24,7 +25,7 @@ Peers = Callable[[], zenoh.Session]
 def test_a_performing_robot_serves_the_taught_map_not_the_moved_boxes(
     peers: Peers, tmp_path: Path
 ) -> None:
-    taught = list(world_map("pick-and-place").objects)
+    taught = list(layout("pick-and-place").objects)
     red1 = next(o for o in taught if o.object_id == "red-1")
     save_taught_map(taught, tmp_path / "taught.json")
     moved = (red1.x + 1.0, red1.y + 0.5)  # where the box really stands: no map shows it

@@ -8,7 +8,6 @@ from pathlib import Path
 import pytest
 
 from protocol.messages import Detection
-from services.robot.config import RobotConfig
 from services.robot.performance import start_clearance
 from services.skills.controllers import MIN_FRACTION, Context, Controller, fired
 from services.skills.perform import perform_trial, taught_sequence
@@ -75,11 +74,10 @@ def test_seeded_variations() -> None:
     x, y = (float(c) for c in red.removeprefix("red_1=[").removesuffix("]").split(","))
     assert math.dist((x, y), (2.0, 2.4)) <= 0.5 + 1e-3
     assert variation("single-room", 0, 0.0, 0.0, 0.0) == []
-    world = RobotConfig(world="single-room").build_world()
     for seed in range(30):  # a start the body cannot turn at (inside a wall) is drawn again
         start = variation("single-room", seed, 0.0, 0.5, 180)[-1]
         x, y, _ = (float(c) for c in start.split(","))
-        assert start_clearance(world, x, y) >= START_MARGIN
+        assert start_clearance("single-room", x, y) >= START_MARGIN
     assert taught_sequence(Task("t", "w", [], [step("a"), step("a"), step("b"), step("a")])) == [
         "a",
         "b",

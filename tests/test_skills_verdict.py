@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from protocol.messages import Bounds, MapObject, Pose2D, WorldMap
+from protocol.messages import MapObject
 from services.skills.controllers import (
     MAX_TURN,
     NEAR_PLACE,
@@ -84,14 +84,13 @@ def test_the_taught_layout_comes_from_the_gripper_track_and_the_published_map() 
     track = Track(TrackHeader("r1", "d", "w", 10.0, []), samples)
     segment = SegmentRecord(1, 0.0, 3.0, Signature({}), "b1")
     record = DemoRecord("d", "r1", "d", "w", [segment])
-    world_map = WorldMap("r1", "w", Bounds(0, 0, 10, 10), Pose2D(0, 0, 0), objects=world)
-    layout = taught_layout(world_map, [record], [track])
+    layout = taught_layout(world, [record], [track])
     assert layout.place("red-1") == (2.0, 2.0) and layout.place("red-2") == (5.0, 2.0)
     assert math.isclose(layout.spacing["red"], 0.3, abs_tol=0.01)
     assert layout.landmarks["d"][-1] == (4.2, 2.0)
     # Seen by the camera just after the release, 0.44 ahead: it slid on being lowered.
     seen = Track(track.header, [*samples, at(3.1, 4.2, 2.0, **{"object.red.1": 0.44})])
-    slid = taught_layout(world_map, [record], [seen])
+    slid = taught_layout(world, [record], [seen])
     assert math.isclose(slid.spacing["red"], 5.0 - 4.2 - 0.44, abs_tol=0.01)
     turn = [at(0.1 * i, i * 0.1, 0.0) for i in range(10)]
     turn += [at(1.0 + 0.1 * i, 1.0, 0.1 * i, theta=math.pi / 2) for i in range(10)]

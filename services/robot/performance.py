@@ -16,60 +16,50 @@ from __future__ import annotations
 import json
 import logging
 import math
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import msgspec
 
 from protocol.errors import ApprenticeError
-from protocol.messages import MapObject, WorldMap
-from services.robot.config import RobotConfig
-from services.robot.translate import wire_map
-from sim.robot import GRASP_OFFSET, HALF_LENGTH, HALF_WIDTH
-from sim.simulation import Simulation
-from sim.worlds.base import World
+from protocol.messages import MapObject
+from services.robot.translate import sim_errors
+from sim.robot import HALF_LENGTH, HALF_WIDTH
+from sim.worlds import load
+
+if TYPE_CHECKING:  # the simulation (MuJoCo) loads only where a robot runs
+    from sim.simulation import Simulation
 
 log = logging.getLogger("apprentice.robot")
 
-__all__ = [
-    "BODY_RADIUS",
-    "GRASP_OFFSET",
-    "Truth",
-    "load_taught_map",
-    "save_taught_map",
-    "start_clearance",
-    "world_map",
-]
+__all__ = ["BODY_RADIUS", "Truth", "load_taught_map", "save_taught_map", "start_clearance"]
 
 #: True path samples kept at most (an hour at 10 Hz).
 MAX_PATH = 36_000
-
-
-def world_map(world: str, robot: str = "r1") -> WorldMap:
-    """The map a robot publishes at the start in ``world`` (its boxes where it puts them)."""
-    return wire_map(robot, RobotConfig(world=world, robot=robot).build_world())
-
-
-def world_boxes(world: str, params: dict[str, Any] | None = None) -> list[MapObject]:
-    """The boxes of ``world`` built with ``params`` (raises, naming the bad parameter)."""
-    config = RobotConfig(world=world, world_params=dict(params or {}))
-    return list(wire_map("r1", config.build_world()).objects)
 
 
 #: The robot's body reaches this far from its axle centre (the chassis' half diagonal), m.
 BODY_RADIUS = math.hypot(HALF_LENGTH, HALF_WIDTH)
 
 
-def start_clearance(world: World, x: float, y: float) -> float:
-    """How far the robot's body at ``(x, y)`` (any heading) stays off every wall, pillar
-    and box of ``world``, m (negative: it would overlap one)."""
+def start_clearance(
+    world: str, x: float, y: float, boxes: Sequence[MapObject] | None = None
+) -> float:
+    """How far the robot's body at ``(x, y)`` (any heading) stays off every wall and pillar
+    of ``world`` and every box of ``boxes`` (default: the world's own), m (negative: it
+    would overlap one)."""
+    with sim_errors():  # an unknown world, as the project's error
+        built = load(world)
     gaps = []
-    for w in world.walls:
+    for w in built.walls:
         dx, dy = w.x2 - w.x1, w.y2 - w.y1
         u = max(0.0, min(1.0, ((x - w.x1) * dx + (y - w.y1) * dy) / ((dx * dx + dy * dy) or 1.0)))
         gaps.append(math.dist((x, y), (w.x1 + u * dx, w.y1 + u * dy)) - w.thickness / 2)
-    gaps += [math.dist((x, y), (o.x, o.y)) - o.radius for o in world.obstacles]
-    gaps += [math.dist((x, y), (b.x, b.y)) - b.size / math.sqrt(2) for b in world.objects]
+    gaps += [math.dist((x, y), (o.x, o.y)) - o.radius for o in built.obstacles]
+    placed = [(b.x, b.y, b.size) for b in built.objects] if boxes is None else []
+    placed += [(b.x, b.y, b.size) for b in boxes or []]
+    gaps += [math.dist((x, y), (bx, by)) - size / math.sqrt(2) for bx, by, size in placed]
     return min(gaps, default=math.inf) - BODY_RADIUS
 
 

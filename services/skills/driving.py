@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from protocol import keys
+from protocol.bus.client import query_map, start_demo
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     DemoCommand,
@@ -38,7 +39,6 @@ from protocol.messages import (
     decode,
 )
 from protocol.session import request
-from services.demo.teacher import query_map, start_demo
 from services.skills.controllers import Context, Controller
 from services.skills.recorder import ContextRecorder
 from services.skills.stepping import Ending, Situate

@@ -25,10 +25,10 @@ from typing import Any
 import msgspec
 
 from protocol.bus import poll
+from protocol.bus.client import wait_alive
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, open_session
-from services.demo import orchestrate
-from services.demo.teacher import wait_alive
+from services.launch import orchestrate
 from services.robot.performance import save_taught_map
 from services.skills.driving import Performance, drive
 from services.skills.repertoire import DemoRecord, Repertoire
@@ -151,7 +151,7 @@ def _perform(
     taught_map, truth_path = out_dir / "taught-map.json", out_dir / "truth.json"
     save_taught_map(task.layout.boxes, taught_map)
     truth_path.unlink(missing_ok=True)
-    launch = orchestrate.Launch(
+    launch = orchestrate.DemoRun(
         world=task.world,
         out_dir=out_dir,
         robot=robot,

@@ -13,7 +13,6 @@ every trial passed the verdict.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import logging
 import math
@@ -21,12 +20,11 @@ import random
 from collections.abc import Sequence
 from pathlib import Path
 
+import msgspec
+
 from protocol.errors import ApprenticeError
 from protocol.session import stop_event
 from services.logs import add_log_level_argument, setup_logging
-from services.robot import cli as robot_cli
-from services.robot.config import RobotConfig
-from services.robot.performance import start_clearance
 from services.skills.task import load_task
 
 log = logging.getLogger("apprentice.skills")
@@ -76,23 +74,26 @@ def variation(
     A start where the robot's body would touch a wall, pillar or box is no start: it is
     drawn again (up to :data:`START_DRAWS` times).
     """
+    # Imported here: the robot's door to the worlds loads MuJoCo, only for a varied trial.
+    from services.robot.performance import start_clearance
+    from services.robot.worlds import layout
+
     rng = random.Random(seed)
-    base = RobotConfig(world=world).build_world()
+    base = layout(world)  # an unknown world raises the project's error
     args: list[str] = []
     boxes = []
     for obj in base.objects:
         radius, angle = move_boxes * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
         x, y = obj.x + radius * math.cos(angle), obj.y + radius * math.sin(angle)
-        boxes.append(dataclasses.replace(obj, x=x, y=y))
+        boxes.append(msgspec.structs.replace(obj, x=x, y=y))
         args += ["--world-param", f"{obj.object_id.replace('-', '_')}=[{x:.3f},{y:.3f}]"]
     if move_m > 0 or move_deg > 0:
         s = base.start
-        placed = dataclasses.replace(base, objects=tuple(boxes))
         for _ in range(START_DRAWS):
             radius, angle = move_m * math.sqrt(rng.random()), rng.uniform(-math.pi, math.pi)
             theta = math.degrees(s.theta) + rng.uniform(-move_deg, move_deg)
             x, y = s.x + radius * math.cos(angle), s.y + radius * math.sin(angle)
-            if start_clearance(placed, x, y) >= START_MARGIN:
+            if start_clearance(world, x, y, boxes) >= START_MARGIN:
                 break
         args += ["--start", f"{x:.3f},{y:.3f},{theta:.2f}"]
     return args if move_boxes > 0 or move_m > 0 or move_deg > 0 else []
@@ -100,6 +101,9 @@ def variation(
 
 def check_layout(world: str, robot_args: Sequence[str]) -> str:
     """Why the robot could not build this trial's layout ('' if it can)."""
+    # Imported here: the robot's flags load MuJoCo, only to perform.
+    from services.robot import cli as robot_cli
+
     try:
         robot_cli.config_from_args(robot_cli.parser().parse_args(["--world", world, *robot_args]))
     except ApprenticeError as exc:

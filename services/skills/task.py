@@ -29,7 +29,6 @@ from pathlib import Path
 import msgspec
 
 from protocol.errors import ApprenticeError
-from services.robot.performance import world_map
 from services.skills.repertoire import DemoRecord, Repertoire
 from services.skills.taught import TaughtLayout, situation_of, taught_layout
 from services.skills.track import Track, TrackSample, feature_color, read_track
@@ -322,13 +321,16 @@ def build_task(
         )
     tracks = [read_track(root / r.track) for r in records]
     world = worlds.pop()
+    # Imported here: the robot's door to the worlds loads MuJoCo, only to build a task.
+    from services.robot.worlds import layout
+
     return Task(
         name=name or records[0].name or demo_ids[0],
         world=world,
         demonstrations=list(demo_ids),
         steps=merge([steps_of(r, t, repertoire) for r, t in zip(records, tracks, strict=True)]),
         features=list(records[0].salient),
-        layout=taught_layout(world_map(world), records, tracks),
+        layout=taught_layout(layout(world).objects, records, tracks),
     )
 
 

@@ -26,9 +26,8 @@ from collections.abc import Sequence
 
 import msgspec
 
-from protocol.messages import MapObject, WorldMap
+from protocol.messages import GRASP_OFFSET, MapObject
 from services.features.registry import object_feature_name
-from services.robot.performance import GRASP_OFFSET
 from services.skills.repertoire import DemoRecord
 from services.skills.track import Track, TrackSample
 
@@ -127,14 +126,15 @@ def _color(object_id: str) -> str:
 
 
 def taught_layout(
-    world_map: WorldMap, records: Sequence[DemoRecord], tracks: Sequence[Track]
+    objects: Sequence[MapObject], records: Sequence[DemoRecord], tracks: Sequence[Track]
 ) -> TaughtLayout:
-    """The layout the demonstrations ``records`` (with their ``tracks``) showed."""
+    """The layout the demonstrations ``records`` (with their ``tracks``) showed, in a world
+    whose map has the boxes ``objects``."""
     taken_all: dict[str, list[tuple[float, float]]] = {}
     put_all: dict[str, list[tuple[float, float]]] = {}
     spacing_all: dict[str, list[float]] = {}
     landmarks: dict[str, list[tuple[float, float]]] = {}
-    start = {o.object_id: (o.x, o.y) for o in world_map.objects}
+    start = {o.object_id: (o.x, o.y) for o in objects}
     for record, track in zip(records, tracks, strict=True):
         taken, put = _handled(track)
         for box, place in taken.items():
@@ -154,7 +154,7 @@ def taught_layout(
         )
 
     boxes = []
-    for obj in world_map.objects:
+    for obj in objects:
         if obj.object_id in taken_all:
             x, y = median(taken_all[obj.object_id])
             obj = msgspec.structs.replace(obj, x=x, y=y)
