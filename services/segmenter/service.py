@@ -23,6 +23,10 @@ item. Out per robot:
   (a token under a wildcard would claim robots that may not exist), released with the
   robot's state after ``release_after`` idle seconds.
 
+It watches the feature service's liveliness token of every robot it serves: a
+demonstration whose feature service went away is finished as interrupted within
+``end_grace`` seconds, and resumed if its frames come back (see the tracker).
+
 Malformed payloads, and payloads whose ``robot`` is not the robot of their key, are
 dropped with a throttled warning naming the key and the field. The other bad-input rules
 are in :mod:`services.segmenter.tracker`. Stopping the service does not finish the open
@@ -36,13 +40,12 @@ import queue
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import zenoh
 import zenoh.ext as zext
 
 from protocol import keys
-from protocol.bus import Inbox, Throttle, WriterGuard, payload_of
+from protocol.bus import Inbox, Presence, Throttle, WriterGuard, payload_of
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
@@ -56,22 +59,16 @@ from protocol.messages import (
     decode,
     encode,
 )
-from protocol.session import JSON, fetch_history
+from protocol.session import JSON
 from services.segmenter.bookkeeping import TrackerSettings
+from services.segmenter.replay import Item as _Item
+from services.segmenter.replay import Replayer
 from services.segmenter.tracker import RobotTracker
 
 log = logging.getLogger("apprentice.segmenter")
 
 #: How often the wall-clock rules (idle timeout, grace periods) are checked, seconds.
 TICK = 0.1
-#: How long a replay of a robot's cached stream may take, seconds.
-HISTORY_TIMEOUT = 2.0
-#: Replays at once, and at most one per robot per this many seconds; bytes per replay.
-MAX_REPLAYS = 4
-REPLAY_EVERY = 5.0
-REPLAY_BYTES = 32 << 20
-#: A pause this long in a history burst ends it, seconds.
-HISTORY_QUIET = 0.3
 
 
 @dataclass(frozen=True)
@@ -182,11 +179,6 @@ class _Outbox:
             self.release(robot)
 
 
-# (kind, key, payload) as the callbacks hand them over; kind "miss" carries a count,
-# "replay" a list of cached payloads of the key.
-_Item = tuple[str, str, Any]
-
-
 class _Service:
     """The processing side: decode, route to the robot's tracker, apply wall-clock rules."""
 
@@ -195,7 +187,7 @@ class _Service:
     ) -> None:
         self.config = config
         self.throttle = Throttle(log)
-        self.history = _Replayer(session, inbox, self.throttle)
+        self.history = Replayer(session, inbox, self.throttle)
         self.guard = WriterGuard(session, config.robot, "segmenter", log)
         self.outbox = _Outbox(session, config, self.guard)
         self.settings = TrackerSettings(
@@ -262,8 +254,13 @@ class _Service:
                 f"robot {claimed!r} in a payload on {robot!r}'s key {key}", field="$.robot"
             )
 
-    def tick(self, now: float) -> None:
-        for tracker in self.trackers.values():
+    def tick(self, now: float, sources: frozenset[str] | None = None) -> None:
+        """Apply the wall-clock rules; ``sources``: robots whose feature service is alive."""
+        for robot, tracker in self.trackers.items():
+            if sources is not None and robot in sources:
+                tracker.source_back()
+            elif sources is not None:
+                tracker.source_lost(now)
             tracker.tick(now)
         if self.config.robot == keys.ANY_ROBOT:
             self._release_idle(now)
@@ -283,66 +280,6 @@ class _Service:
             self.last_seen.pop(robot, None)
             self.outbox.release(robot)
             log.info("%s: no message for %.0f s: released", robot, idle)
-
-
-class _Replayer:
-    """Fetches a robot's cached feature stream on a helper thread, never on the worker.
-
-    One fetch per robot at a time, at most :data:`MAX_REPLAYS` at once, at most one per
-    robot per :data:`REPLAY_EVERY` seconds: a flood of unknown demonstration ids costs a
-    few fetches, not a stall (20 unknown ids once delayed every robot's boundaries 38 s).
-    """
-
-    def __init__(self, session: zenoh.Session, inbox: Inbox[_Item], throttle: Throttle) -> None:
-        self._session = session
-        self._inbox = inbox
-        self._throttle = throttle
-        self._lock = threading.Lock()
-        self._busy: set[str] = set()
-        self._last: dict[str, float] = {}
-        self.started = 0
-
-    def replay(self, robot: str) -> None:
-        now = time.monotonic()
-        with self._lock:
-            if (
-                robot in self._busy
-                or len(self._busy) >= MAX_REPLAYS
-                or now - self._last.get(robot, -REPLAY_EVERY) < REPLAY_EVERY
-            ):
-                return
-            self._busy.add(robot)
-            self._last[robot] = now
-            while len(self._last) > 4096:
-                self._last.pop(next(iter(self._last)))
-            self.started += 1
-        threading.Thread(
-            target=self._fetch, args=(robot,), name=f"replay-{robot}", daemon=True
-        ).start()
-
-    def done(self, key: str) -> None:
-        """The replay of ``key`` was handed to the trackers."""
-        with self._lock:
-            self._busy.discard(keys.robot_of(key))
-
-    def _fetch(self, robot: str) -> None:
-        key = keys.features_key(robot)
-        payloads: list[bytes] = []
-        size = 0
-
-        def take(payload: bytes) -> bool:
-            nonlocal size
-            payloads.append(payload)
-            size += len(payload)
-            return size > REPLAY_BYTES
-
-        try:
-            fetch_history(self._session, key, take, timeout=HISTORY_TIMEOUT, quiet=HISTORY_QUIET)
-        except zenoh.ZError as exc:
-            self._throttle.warn("replay", f"replay of {key} failed: {exc}")
-        if not self._inbox.offer(("replay", key, payloads), size):
-            with self._lock:
-                self._busy.discard(robot)
 
 
 def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) -> None:
@@ -384,6 +321,8 @@ def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) 
         subscriber_detection=True,  # publishers can see it joined
     )
     listener = subscriber.sample_miss_listener(on_miss)
+    # Whose feature service is alive: a demonstration whose source went away is closed.
+    sources = Presence(session, keys.alive_key(config.robot, "features"), parse=_robot_of)
     try:
         if config.robot != keys.ANY_ROBOT:
             # Liveliness token right away, not at the first frame; after the subscriber,
@@ -399,15 +338,20 @@ def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) 
             config.params.min_agree,
             config.idle_timeout,
         )
-        _loop(service, inbox, stop)
+        _loop(service, inbox, stop, sources)
     finally:
+        sources.close()
         listener.undeclare()
         subscriber.undeclare()
         service.outbox.undeclare()
         service.guard.close()
 
 
-def _loop(service: _Service, inbox: Inbox[_Item], stop: threading.Event) -> None:
+def _robot_of(key: str) -> str:
+    return keys.parse_alive_key(key)[0]
+
+
+def _loop(service: _Service, inbox: Inbox[_Item], stop: threading.Event, sources: Presence) -> None:
     next_tick = time.monotonic() + TICK
     while not stop.is_set():
         timeout = max(0.0, next_tick - time.monotonic())
@@ -422,5 +366,5 @@ def _loop(service: _Service, inbox: Inbox[_Item], stop: threading.Event) -> None
             except Exception:  # a bug must not take every robot's segmentation down with it
                 log.exception("internal error on %s: message dropped", item[1])
         if now >= next_tick:
-            service.tick(now)
+            service.tick(now, sources.alive())
             next_tick = now + TICK

@@ -9,22 +9,23 @@ service feeds it decoded messages and a monotonic wall clock.
 
 The rules (each broken one is a throttled warning, never an exception):
 
-- a demonstration's frames are accepted only after its ``DemoStarted`` and only in
-  sequence: a frame numbered below the next expected one is a duplicate (dropped); one
-  numbered above it means frames were lost (a router outage ...): the gap is recorded,
-  logged and listed in the summary, if the frame's time fits the number it skipped;
-- a frame whose time is not after the last accepted one, or is implausibly far ahead,
-  is dropped without consuming its number, so a spoofed frame (``t=0``, ``t=1e9``)
-  neither ends nor corrupts the demonstration;
+- a demonstration's frames are accepted only after its ``DemoStarted``, and then by the
+  sequence rule of :mod:`services.segmenter.sequence`: sequence is truth, time is checked
+  against it and against the wall time that passed; numbers that skip ahead become a gap
+  (listed in the summary) only once later frames confirm them, so neither a stall nor a
+  lone spoofed frame (``t=1e9``, ``seq + 1_000_000``) ends or corrupts a demonstration;
 - frames of a demonstration never started here are dropped, and the service is asked
   (once per id, off the worker thread) to replay the feature service's cache, which
   holds the start: a segmenter that joined late recovers the demonstration from it;
 - ``DemoEnded`` finishes the demonstration (frames it announces that never came are a
   gap at the end); one whose numbers contradict what was received is refused;
+- the feature service's liveliness gone (:meth:`RobotTracker.source_lost`) and no frame
+  for ``end_grace``: the demonstration is finished as interrupted with what was seen;
+  frames or the end of it that come back later (a stalled service, or a restarted one
+  replaying its log) resume it, and its final summary follows at its end;
 - a ``DemoStarted`` of another demonstration while one is open only *proposes* a new one:
   it is opened, and the old one finished as interrupted, once the old one's frames have
-  stopped for ``end_grace`` (a restarted feature service); a frame of the old one in
-  sequence meanwhile discards the proposal (spoofed or stale);
+  stopped for ``end_grace``; a frame of the old one in sequence meanwhile discards it;
 - no frame of an open demonstration for ``idle_timeout`` wall seconds: finished,
   summary published, logged as timed out;
 - frames or events of a demonstration that already finished: dropped.
@@ -32,30 +33,32 @@ The rules (each broken one is a throttled warning, never an exception):
 
 from __future__ import annotations
 
+import copy
 import logging
-from collections import Counter, OrderedDict
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import msgspec
 
 from protocol.errors import ApprenticeError
 from protocol.messages import (
-    Boundary,
     DemoEnded,
     DemoStarted,
-    DemoSummary,
     FeatureFrame,
-    Gap,
 )
-from services.segmenter.bookkeeping import History, Outbox, Throttle, TrackerSettings
+from services.segmenter.bookkeeping import (
+    DemoState,
+    History,
+    Outbox,
+    Throttle,
+    TrackerSettings,
+)
 from services.segmenter.core import (
-    BoundaryPoint,
     Segmenter,
-    Update,
     boundary_message,
-    candidate_message,
-    segments_of,
 )
+from services.segmenter.feeding import Feeder
+from services.segmenter.sequence import SequenceRule
 
 log = logging.getLogger("apprentice.segmenter")
 
@@ -63,38 +66,8 @@ log = logging.getLogger("apprentice.segmenter")
 FINISHED_MEMORY = 4096
 #: How many unknown demonstration ids a tracker remembers having asked a replay for.
 ASKED_MEMORY = 1024
-#: A frame may skip numbers only if its time moved on about as far: at most this many
-#: frame periods per number skipped, plus :data:`TIME_SLACK` periods.
-PERIODS_PER_FRAME = 3.0
-TIME_SLACK = 2.0
 #: Frames of a proposed (not yet opened) demonstration kept until it opens.
 MAX_PROPOSED_FRAMES = 2_000
-
-
-@dataclass
-class _Demo:
-    """One demonstration of one robot, from its ``DemoStarted`` to its summary."""
-
-    started: DemoStarted
-    segmenter: Segmenter
-    names: frozenset[str]
-    opened_wall: float
-    expected: int  # sequence number of the next frame
-    last_t: float | None = None
-    last_frame_wall: float = 0.0
-    points: list[BoundaryPoint] = field(default_factory=list)
-    boundaries: list[Boundary] = field(default_factory=list)
-    pushed: int = 0
-    gaps: list[Gap] = field(default_factory=list)
-    dropped: Counter[str] = field(default_factory=Counter)
-
-    @property
-    def demo(self) -> str:
-        return self.started.demo
-
-    @property
-    def period(self) -> float:
-        return 1.0 / self.started.rate
 
 
 @dataclass
@@ -107,7 +80,7 @@ class _Proposal:
     ended: DemoEnded | None = None
 
 
-class RobotTracker:
+class RobotTracker(Feeder):
     """The demonstrations of one robot's feature stream: the open one, its output."""
 
     def __init__(
@@ -118,15 +91,16 @@ class RobotTracker:
         throttle: Throttle,
         history: History | None = None,
     ) -> None:
-        self.robot = robot
+        super().__init__(robot, outbox, throttle)
         self.settings = settings
-        self._outbox = outbox
-        self._throttle = throttle
         self._history = history
-        self._open: _Demo | None = None
+        self._open: DemoState | None = None
         self._proposal: _Proposal | None = None
         self._finished: OrderedDict[str, str] = OrderedDict()
         self._asked: OrderedDict[str, None] = OrderedDict()
+        self._source_seen = False  # the feature service's token was seen
+        self._source_lost: float | None = None  # wall time the feature service went away
+        self._resumable: DemoState | None = None  # interrupted, may go on (see _resume)
 
     @property
     def open_demos(self) -> list[str]:
@@ -177,6 +151,9 @@ class RobotTracker:
                 )
                 self._proposal = None
             return
+        if self._resume(frame.demo, now):
+            self.on_frame(frame, now)
+            return
         proposal = self._proposal
         if proposal is not None and frame.demo == proposal.started.demo:
             if len(proposal.frames) < MAX_PROPOSED_FRAMES:
@@ -205,15 +182,18 @@ class RobotTracker:
         if proposal is not None and event.demo == proposal.started.demo:
             proposal.ended = event
             return
+        if self._resume(event.demo, now):
+            demo = self._open
         if demo is None or event.demo != demo.demo:
             log.debug("%s: DemoEnded of %s (not open) ignored", self.robot, event.demo)
             return
-        if event.seq < demo.expected or (demo.last_t is not None and event.t < demo.last_t):
+        self._apply(demo, demo.rule.end(event.seq, event.t, now), now)
+        if event.seq < demo.expected or (demo.kept_t is not None and event.t < demo.kept_t):
             self._warn(
                 "bad-end",
                 f"{self.robot}: DemoEnded of {demo.demo} (seq {event.seq}, t={event.t:.2f}) "
                 f"is before frames already received (next seq {demo.expected}, last "
-                f"t={demo.last_t}): refused",
+                f"t={demo.kept_t}): refused",
                 now,
             )
             return
@@ -221,9 +201,33 @@ class RobotTracker:
             self._gap(demo, demo.expected, event.seq - demo.expected, event.t, now)
         self._finish(demo, "ended", now, event)
 
+    def source_lost(self, now: float) -> None:
+        """The feature service's liveliness token went away (a death, or a long stall).
+
+        Only a token seen before can go away: a stream from a source that never declared
+        one (a test peer, a replayed file) keeps the idle timeout alone.
+        """
+        if self._source_seen and self._source_lost is None:
+            self._source_lost = now
+
+    def source_back(self) -> None:
+        """The feature service's liveliness token is there (again)."""
+        self._source_lost = None
+        self._source_seen = True
+
     def tick(self, now: float) -> None:
-        """Apply the wall-clock rules: a proposal whose rival stopped, idle demonstrations."""
+        """Apply the wall-clock rules: a lost source, a proposal whose rival stopped, idling."""
         demo, proposal = self._open, self._proposal
+        lost = self._source_lost
+        quiet = lost is not None and demo is not None and now - max(lost, demo.last_frame_wall)
+        if demo is not None and quiet is not False and quiet >= self.settings.end_grace:
+            self._finish(
+                demo,
+                "interrupted: the feature service went away (its liveliness token is gone)",
+                now,
+                resumable=True,
+            )
+            demo = None
         if proposal is not None and demo is not None:
             quiet = now - max(demo.last_frame_wall, proposal.wall)
             if quiet >= self.settings.end_grace:
@@ -241,7 +245,7 @@ class RobotTracker:
 
     # --- lifecycle ---------------------------------------------------------------------------
 
-    def _start(self, event: DemoStarted, now: float) -> _Demo | None:
+    def _start(self, event: DemoStarted, now: float) -> DemoState | None:
         try:
             segmenter = Segmenter.from_params(list(event.features), self.settings.params)
         except (ApprenticeError, ValueError) as exc:
@@ -253,12 +257,12 @@ class RobotTracker:
             )
             self._remember(event.demo, "unusable spec")
             return None
-        demo = _Demo(
+        demo = DemoState(
             started=event,
             segmenter=segmenter,
             names=frozenset(spec.name for spec in event.features),
             opened_wall=now,
-            expected=event.seq,
+            rule=SequenceRule(seq=event.seq, t_start=event.t, period=1.0 / event.rate, wall=now),
             last_frame_wall=now,
         )
         self._open = demo
@@ -283,41 +287,67 @@ class RobotTracker:
         if proposal.ended is not None:
             self.on_ended(proposal.ended, now)
 
-    def _finish(self, demo: _Demo, reason: str, now: float, ended: DemoEnded | None = None) -> None:
-        self._emit(demo, demo.segmenter.finish())
-        t_start = demo.started.t
-        t_end = ended.t if ended is not None else (demo.last_t or t_start)
-        t_end = max(t_end, t_start, *(b.t for b in demo.boundaries))
-        missed = sum(g.count for g in demo.gaps)
-        summary = DemoSummary(
-            robot=self.robot,
-            demo=demo.demo,
-            t_start=t_start,
-            t_end=t_end,
-            boundaries=list(demo.boundaries),
-            segments=segments_of(demo.points, t_start, t_end),
-            params=self.settings.params,
-            frames=demo.pushed,
-            missed=missed,
-            gaps=list(demo.gaps),
-            reason=reason[:256],
-        )
+    def _finish(
+        self,
+        demo: DemoState,
+        reason: str,
+        now: float,
+        ended: DemoEnded | None = None,
+        *,
+        resumable: bool = False,
+    ) -> None:
+        """Publish ``demo``'s summary and close it.
+
+        ``resumable``: the source went away, so the demonstration may yet go on. Its core
+        is finished on a copy: the summary says what was seen up to now, the boundaries
+        that only the end makes certain are in it but not published on their own, and
+        frames that come back in sequence resume the demonstration (:meth:`_resume`).
+        """
+        if resumable:
+            update = copy.deepcopy(demo.segmenter).finish()
+            boundaries = [boundary_message(self.robot, demo.demo, p) for p in update.boundaries]
+            summary = demo.summary(self.robot, self.settings.params, reason, ended, update)
+            summary = msgspec.structs.replace(summary, boundaries=demo.boundaries + boundaries)
+            self._resumable = demo
+        else:
+            self._emit(demo, demo.segmenter.finish())
+            summary = demo.summary(self.robot, self.settings.params, reason, ended)
+            self._resumable = None
         self._outbox.summary(self.robot, summary)
         dropped = ", ".join(f"{n} {why}" for why, n in sorted(demo.dropped.items()))
-        logger = log.warning if reason != "ended" or missed or dropped else log.info
+        logger = log.warning if reason != "ended" or summary.missed or dropped else log.info
         logger(
             "%s: demonstration %s finished (%s): %d boundaries, %d segments, %d frames used%s%s",
             self.robot,
             demo.demo,
             reason,
-            len(demo.boundaries),
+            len(summary.boundaries),
             len(summary.segments),
             demo.pushed,
-            f"; {missed} frames missed in {len(demo.gaps)} gap(s)" if missed else "",
+            f"; {summary.missed} frames missed in {len(demo.gaps)} gap(s)"
+            if summary.missed
+            else "",
             f"; dropped {dropped}" if dropped else "",
         )
         self._open = None
         self._remember(demo.demo, reason.split(":")[0])
+
+    def _resume(self, demo_id: str, now: float) -> bool:
+        """Reopen ``demo_id`` if it is the interrupted one and nothing else is open."""
+        demo = self._resumable
+        if demo is None or demo.demo != demo_id or self._open is not None:
+            return False
+        self._resumable = None
+        self._finished.pop(demo_id, None)
+        self._open = demo
+        demo.last_frame_wall = now
+        log.warning(
+            "%s: demonstration %s goes on after its interruption: resumed (a new summary "
+            "follows at its end)",
+            self.robot,
+            demo_id,
+        )
+        return True
 
     def _remember(self, demo: str, reason: str) -> None:
         self._finished[demo] = reason
@@ -332,101 +362,3 @@ class RobotTracker:
         while len(self._asked) > ASKED_MEMORY:
             self._asked.popitem(last=False)
         self._history.replay(self.robot)
-
-    # --- frames ------------------------------------------------------------------------------
-
-    def _accept(self, demo: _Demo, frame: FeatureFrame, now: float) -> bool:
-        """Check ``frame`` against the stream and feed it to the core; True if it was fed."""
-        if frame.seq < demo.expected:
-            demo.dropped["duplicate"] += 1
-            return False
-        if demo.last_t is None:
-            floor = demo.started.t - 0.5 * demo.period  # the first frame is at the start
-            early = frame.t < floor
-        else:
-            floor = demo.last_t
-            early = frame.t <= floor
-        if early:
-            self._drop(demo, "time not after", frame, f"time is not after {floor:.3f}", now)
-            return False
-        skipped = frame.seq - demo.expected
-        reference = demo.started.t if demo.last_t is None else demo.last_t
-        most = reference + demo.period * (PERIODS_PER_FRAME * (skipped + 1) + TIME_SLACK)
-        if frame.t > most:
-            self._drop(
-                demo,
-                "implausible time",
-                frame,
-                f"t={frame.t:.3f} is too far ahead of {reference:.3f} for seq {frame.seq} "
-                f"(next expected {demo.expected})",
-                now,
-            )
-            return False
-        if skipped > 0:
-            self._gap(demo, demo.expected, skipped, frame.t, now)
-        unknown = frame.values.keys() - demo.names
-        if unknown:
-            self._drop(
-                demo,
-                "unknown feature values",
-                frame,
-                f"feature(s) {', '.join(sorted(unknown))} not in the announced spec "
-                f"(expected {', '.join(sorted(demo.names))}): those values dropped, "
-                "the frame kept",
-                now,
-                whole=False,
-            )
-            # The core reads a feature missing from a frame as invalid, like None.
-            values = {k: v for k, v in frame.values.items() if k in demo.names}
-            frame = msgspec.structs.replace(frame, values=values)
-        try:
-            update = demo.segmenter.push(frame)
-        except ApprenticeError as exc:
-            self._drop(demo, "refused", frame, str(exc), now)
-            return False
-        demo.expected = frame.seq + 1
-        demo.last_t = frame.t
-        demo.last_frame_wall = now
-        demo.pushed += 1
-        self._emit(demo, update)
-        return True
-
-    def _gap(self, demo: _Demo, seq: int, count: int, t_after: float, now: float) -> None:
-        before = demo.last_t if demo.last_t is not None else demo.started.t
-        demo.gaps.append(Gap(seq=seq, count=count, t_before=before, t_after=t_after))
-        self._warn(
-            f"gap/{demo.demo}",
-            f"{self.robot}: {count} frame(s) of {demo.demo} from seq {seq} never arrived "
-            f"(t={before:.2f}..{t_after:.2f}): a gap, listed in the summary",
-            now,
-        )
-
-    def _drop(
-        self,
-        demo: _Demo,
-        why: str,
-        frame: FeatureFrame,
-        detail: str,
-        now: float,
-        *,
-        whole: bool = True,
-    ) -> None:
-        demo.dropped[why] += 1
-        self._warn(
-            f"{demo.demo}/{why}",
-            f"{self.robot}: {why} frame at t={frame.t:.3f} (seq {frame.seq}) of demonstration "
-            f"{demo.demo}: {detail}{': dropped' if whole else ''}",
-            now,
-        )
-
-    def _warn(self, kind: str, message: str, now: float) -> None:
-        self._throttle.warn(f"{self.robot}/{kind}", message, now)
-
-    def _emit(self, demo: _Demo, update: Update) -> None:
-        for candidate in update.candidates:
-            self._outbox.candidate(self.robot, candidate_message(self.robot, demo.demo, candidate))
-        for point in update.boundaries:
-            message = boundary_message(self.robot, demo.demo, point)
-            demo.points.append(point)
-            demo.boundaries.append(message)
-            self._outbox.boundary(self.robot, message)
