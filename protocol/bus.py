@@ -137,10 +137,14 @@ class Throttle:
         self._lock = threading.Lock()
         self.total: Counter[str] = Counter()  # every warning asked for, logged or not
 
-    def warn(self, kind: str, message: str, now: float | None = None) -> bool:
+    def warn(
+        self, kind: str, message: str, now: float | None = None, *, level: int = logging.WARNING
+    ) -> bool:
         """Log ``message`` unless a warning of ``kind`` went out less than ``interval`` ago.
 
-        ``now`` is a monotonic time (defaults to the clock). Returns whether it was logged.
+        ``now`` is a monotonic time (defaults to the clock); ``level`` the logging level
+        (a refused command is INFO: one line per kind, then a count). Returns whether it
+        was logged.
         """
         now = time.monotonic() if now is None else now
         with self._lock:
@@ -157,7 +161,7 @@ class Throttle:
                 self._suppressed.pop(old, None)
         if message:  # an empty message: the caller prints it itself
             suffix = f" ({count} more like it suppressed)" if count else ""
-            self._log.warning("%s%s", message, suffix)
+            self._log.log(level, "%s%s", message, suffix)
         return True
 
 

@@ -8,11 +8,16 @@ A value is a finite number within +-1e9 or ``null`` (no reading: for distances, 
 within reach); frame times are seconds, finite, within 0..1e9 and increasing. A line
 is at most 1 MiB of JSON nested at most 32 deep. A line that breaks any of these is an
 error naming its line number.
+
+A line is whole only with its newline: the writer publishes a frame once its whole line
+is in the file, so a last line without one (torn by a crash or a full disk) was never
+part of the record. Reading skips it with a warning (or calls ``on_torn``) and ends there.
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Iterator
+import logging
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
@@ -25,6 +30,8 @@ from protocol.messages import (
     decode,
     encode,
 )
+
+log = logging.getLogger("apprentice.featurelog")
 
 
 class FeatureLogError(ProtocolError):
@@ -62,12 +69,19 @@ def write_log(path: Path | str, header: FeatureLogHeader, frames: Iterable[Featu
             write_frame(out, frame)
 
 
-def iter_log(path: Path | str) -> tuple[FeatureLogHeader, Iterator[FeatureFrame]]:
+#: Told about a torn last line (see the module docstring) instead of the default warning.
+OnTorn = Callable[["FeatureLogError"], None]
+
+
+def iter_log(
+    path: Path | str, on_torn: OnTorn | None = None
+) -> tuple[FeatureLogHeader, Iterator[FeatureFrame]]:
     """The header of the log at ``path`` and an iterator over its frames, checked line by line.
 
     Raises :class:`FeatureLogError` with the line number of the first bad line: longer than
     a bus payload may be, not JSON (or nested too deep), not the expected message, a
-    feature missing from the header, or time going back. Lines go through the same
+    feature missing from the header, or time going back; a torn last line ends the frames
+    with a warning (or a call of ``on_torn``). Lines go through the same
     :func:`~protocol.messages.decode` as bus payloads, so nothing else escapes.
     """
     handle = open(path, "rb")  # noqa: SIM115 - closed by the frame iterator
@@ -83,11 +97,15 @@ def iter_log(path: Path | str) -> tuple[FeatureLogHeader, Iterator[FeatureFrame]
     except ProtocolError as exc:
         handle.close()
         raise FeatureLogError(path, 1, f"expected a feature-log header: {exc}") from None
-    return header, _frames(path, handle, header)
+    return header, _frames(path, handle, header, on_torn or _warn_torn)
+
+
+def _warn_torn(error: FeatureLogError) -> None:
+    log.warning("%s: skipped (the rest of the log is read)", error)
 
 
 def _frames(
-    path: Path | str, handle: IO[bytes], header: FeatureLogHeader
+    path: Path | str, handle: IO[bytes], header: FeatureLogHeader, on_torn: OnTorn
 ) -> Iterator[FeatureFrame]:
     names = {spec.name for spec in header.features}
     last_t = -1.0
@@ -97,6 +115,9 @@ def _frames(
             number += 1
             if len(line) > MAX_PAYLOAD_BYTES:
                 raise FeatureLogError(path, number, f"line longer than {MAX_PAYLOAD_BYTES} bytes")
+            if not line.endswith(b"\n"):
+                on_torn(FeatureLogError(path, number, "torn last line (no newline)"))
+                return
             if not line.strip():
                 continue
             try:
@@ -119,7 +140,7 @@ def _frames(
             yield frame
 
 
-def read_log(path: Path | str) -> FeatureLog:
+def read_log(path: Path | str, on_torn: OnTorn | None = None) -> FeatureLog:
     """Read and check a whole log (see :func:`iter_log`)."""
-    header, frames = iter_log(path)
+    header, frames = iter_log(path, on_torn)
     return FeatureLog(header=header, frames=list(frames))

@@ -22,6 +22,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from protocol.bus import Throttle
 from protocol.errors import ApprenticeError
 from protocol.messages import (
     CommandReply,
@@ -82,6 +83,7 @@ class FeatureEngine:
         self._ids = DemoIds(self.log_dir, robot)
         self._recording: Recording | None = None
         self._early_tick: Tick | None = None
+        self._refusals = Throttle(log)
 
     @property
     def period(self) -> float:
@@ -153,8 +155,10 @@ class FeatureEngine:
         return outputs + self._frames(self._assembler.add_scan(scan, now))
 
     def poll(self, now: float) -> list[Output]:
-        """Frames of ticks that waited ``max_wait`` wall seconds for a message (call often)."""
-        return self._frames(self._assembler.poll(now))
+        """Frames of ticks that waited ``max_wait`` wall seconds for a message, and frames a
+        failed log took again (call often)."""
+        written: list[Output] = list(self._recording.retry()) if self._recording else []
+        return written + self._frames(self._assembler.poll(now))
 
     def _frames(self, ticks: list[Tick]) -> list[Output]:
         outputs: list[Output] = []
@@ -187,8 +191,10 @@ class FeatureEngine:
                     recording.started_t,
                     t,
                 )
-            recording.add(frame)
-        outputs.append(frame)
+            # The log is the record: published only once it is in the log.
+            outputs += recording.add(frame)
+        else:
+            outputs.append(frame)
         return outputs
 
     # --- commands ---------------------------------------------------------------------------
@@ -307,13 +313,13 @@ class FeatureEngine:
         recording = self._recording
         assert recording is not None
         self._recording = None
-        recording.close()
-        outputs: list[Output] = []
+        outputs: list[Output] = list(recording.retry())  # a last chance for waiting frames
         if recording.started_t is None:
             # Stopped before the robot was ever heard from: announce both ends so every
             # listener sees a started/ended pair.
             recording.started_t = self._last_frame_t or 0.0
             outputs.append(self._started(recording))
+        recording.close()  # frames still waiting are given up: a gap at the end
         t = recording.last_t if recording.last_t is not None else recording.started_t
         outputs.append(
             DemoEnded(
@@ -337,6 +343,7 @@ class FeatureEngine:
     def _refuse(self, reason: str, *, demo: str | None = None, retryable: bool = False) -> Outcome:
         # A teacher polls until the map is in: that refusal only at DEBUG, the map
         # fetcher already says what the service is waiting for.
+        # A flood of bad commands: one line, then at most one per 10 s with a count.
         level = logging.DEBUG if self.registry is None else logging.INFO
-        log.log(level, "refused: %s", reason)
+        self._refusals.warn("refused", f"refused: {reason}", level=level)
         return Outcome(CommandReply(accepted=False, reason=reason, demo=demo, retryable=retryable))

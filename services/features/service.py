@@ -13,14 +13,12 @@ import logging
 import queue
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import zenoh
-from zenoh.ext import CacheConfig, MissDetectionConfig, declare_advanced_publisher
 
 from protocol import keys
 from protocol.bus import Inbox, Throttle, exact_key_problem, payload_of, wait_for_map
@@ -30,12 +28,8 @@ from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     CommandReply,
     DemoCommand,
-    DemoEnded,
-    DemoStarted,
     Detections,
-    FeatureFrame,
     FeaturesCommand,
-    FeatureSpecs,
     RobotState,
     Scan,
     WorldMap,
@@ -44,14 +38,12 @@ from protocol.messages import (
 )
 from protocol.session import JSON
 from services.features.engine import FeatureEngine, Outcome, Output
+from services.features.gates import StartLimiter, TimeGate
+from services.features.publishers import Publishers
+from services.features.recovery import recover_open_logs
 from services.features.registry import Registry
 
 log = logging.getLogger("apprentice.features")
-
-#: Frames kept for late joiners: an hour of demonstration at 10 Hz.
-FRAME_HISTORY = 36_000
-#: Lifecycle events kept for late joiners.
-DEMO_HISTORY = 64
 
 
 @dataclass(frozen=True)
@@ -76,37 +68,14 @@ class FeaturesConfig:
             )
 
 
-class StartLimiter:
-    """At most ``limit`` accepted starts in any ``window`` wall seconds.
-
-    A flood of ``cmd/demo`` start/stop pairs once made 819 log files in a minute; past the
-    limit a start is refused (retryable) and nothing is created.
-    """
-
-    def __init__(self, limit: int, window: float) -> None:
-        self.limit = limit
-        self.window = window
-        self._times: deque[float] = deque()
-
-    def wait(self, now: float) -> float:
-        """0 if a start may go ahead at ``now``, else how many seconds until one may."""
-        while self._times and now - self._times[0] >= self.window:
-            self._times.popleft()
-        if len(self._times) < self.limit:
-            return 0.0
-        return self.window - (now - self._times[0])
-
-    def took(self, now: float) -> None:
-        """Count an accepted start."""
-        self._times.append(now)
-
-
 #: Robot messages the service listens to: inbox tag -> (key builder, message type).
 _SENSORS: dict[str, tuple[Callable[[str], str], type[RobotState | Detections | Scan]]] = {
     "state": (keys.state_key, RobotState),
     "detections": (keys.detections_key, Detections),
     "scan": (keys.scan_key, Scan),
 }
+#: Malformed commands: one line per command, then at most one per 10 s with a count.
+_MALFORMED = Throttle(log)
 _COMMANDS: dict[str, type[DemoCommand] | type[FeaturesCommand]] = {
     "demo": DemoCommand,
     "features": FeaturesCommand,
@@ -131,7 +100,7 @@ def run(session: zenoh.Session, config: FeaturesConfig, stop: threading.Event) -
     declared: list[Any] = []
     try:
         declared.append(session.liveliness().declare_token(keys.alive_key(robot, "features")))
-        publishers = _Publishers(session, robot)
+        publishers = Publishers(session, robot)
         declared.extend(publishers.all)
         for kind, (key_of, _) in _SENSORS.items():
             declared.append(
@@ -157,6 +126,7 @@ def run(session: zenoh.Session, config: FeaturesConfig, stop: threading.Event) -
         log.info(
             "feature service for robot %s at %g Hz, logs in %s", robot, config.rate, engine.log_dir
         )
+        publishers.publish(recover_open_logs(engine.log_dir, robot))  # left open by the last
         try:
             while not stop.is_set():
                 try:
@@ -178,39 +148,6 @@ def run(session: zenoh.Session, config: FeaturesConfig, stop: threading.Event) -
     finally:
         for entity in reversed(declared):
             entity.undeclare()
-
-
-#: A robot message this many sim seconds away from the last one of its kind is a jump:
-#: taken only once a second message confirms the new clock (a restarted robot does).
-MAX_JUMP = 30.0
-
-
-class TimeGate:
-    """Refuses a robot message whose time jumps, until another confirms the new clock.
-
-    A spoofed scan at ``t=1e9`` once ended the recording; a restarted robot's clock really
-    goes back to 0, and its next messages confirm it.
-    """
-
-    def __init__(self, max_jump: float = MAX_JUMP) -> None:
-        self.max_jump = max_jump
-        self._last: dict[str, float] = {}
-        self._candidate: dict[str, float] = {}
-
-    def admit(self, kind: str, t: float) -> bool:
-        """Whether a message of ``kind`` at sim time ``t`` may go to the engine."""
-        last = self._last.get(kind)
-        if last is None or abs(t - last) <= self.max_jump:
-            self._last[kind] = t
-            self._candidate.pop(kind, None)
-            return True
-        candidate = self._candidate.get(kind)
-        if candidate is not None and abs(t - candidate) <= self.max_jump:
-            self._last[kind] = t  # confirmed: the clock really moved
-            del self._candidate[kind]
-            return True
-        self._candidate[kind] = t
-        return False
 
 
 def _enqueue_sample(
@@ -279,7 +216,7 @@ def _handle(
         else:
             log.warning("%s", text)
         return []
-    if gate is not None and not gate.admit(kind, message.t):
+    if gate is not None and not gate.admit(kind, message.t, now):
         if throttle is not None:
             throttle.warn(
                 f"jump/{kind}",
@@ -308,7 +245,9 @@ def _serve(
         try:
             message = decode(payload, _COMMANDS[command])
         except ProtocolError as exc:
-            log.warning("refused a malformed command on %s: %s", query.key_expr, exc)
+            _MALFORMED.warn(
+                f"malformed/{command}", f"refused a malformed command on {query.key_expr}: {exc}"
+            )
             outcome = Outcome(CommandReply(accepted=False, reason=str(exc)))
         else:
             if isinstance(message, DemoCommand):
@@ -401,43 +340,3 @@ def _fetch_map(
     log.info("got the map of world %s from robot %s", world_map.world, robot)
     while not inbox.offer(("map", world_map)) and not stop.wait(0.1):
         pass  # the map must get through: retry while the inbox is full
-
-
-class _Publishers:
-    """The service's three advanced publishers, and which message goes where."""
-
-    def __init__(self, session: zenoh.Session, robot: str) -> None:
-        def declare(key: str, history: int) -> Any:
-            # Reliable and blocking: a frame or lifecycle event is never dropped for
-            # speed; the cache lets a restarted segmenter recover a whole demonstration.
-            return declare_advanced_publisher(
-                session,
-                key,
-                encoding=JSON,
-                congestion_control=zenoh.CongestionControl.BLOCK,
-                reliability=zenoh.Reliability.RELIABLE,
-                cache=CacheConfig(max_samples=history),
-                sample_miss_detection=MissDetectionConfig(heartbeat=None, sporadic_heartbeat=1.0),
-                publisher_detection=True,
-            )
-
-        self.frames = declare(keys.features_key(robot), FRAME_HISTORY)
-        self.specs = declare(keys.feature_specs_key(robot), 1)
-        self.demo = declare(keys.demo_key(robot), DEMO_HISTORY)
-        self.all = (self.frames, self.specs, self.demo)
-
-    def publish(self, outputs: list[Output]) -> None:
-        """Put each output on its key, in order.
-
-        A demonstration's start and end go in band on the frames key (its first and last
-        message there), and on the demo key for observers that do not read frames.
-        """
-        for output in outputs:
-            if isinstance(output, FeatureFrame):
-                self.frames.put(encode(output), encoding=JSON)
-            elif isinstance(output, FeatureSpecs):
-                self.specs.put(encode(output), encoding=JSON)
-            elif isinstance(output, DemoStarted | DemoEnded):
-                payload = encode(output)
-                self.frames.put(payload, encoding=JSON)
-                self.demo.put(payload, encoding=JSON)

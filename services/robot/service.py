@@ -24,6 +24,7 @@ from protocol.messages import (
     GripperCommand,
     StopCommand,
     VelocityCommand,
+    WaitCommand,
     WaypointsCommand,
     encode,
 )
@@ -46,7 +47,7 @@ NUDGE_PERIOD = 0.5
 CANCELLED = "cancelled: a stop arrived after this command"
 #: Wall seconds of command handling between two simulation steps, at most.
 ANSWER_BUDGET = 0.02
-#: Queued waypoints at most (what a RobotState can carry) and queued gripper tasks at most.
+#: Queued waypoints at most (what a RobotState can carry); queued gripper tasks and waits.
 MAX_QUEUED_WAYPOINTS = MAX_POINTS
 MAX_QUEUED_GRIPPER = 64
 #: In --max-speed, a burst of commands delays stepping by this many settle periods at most.
@@ -206,7 +207,7 @@ def _handle(sim: Simulation, bus: Bus, request: Request, robot: str) -> None:
     if isinstance(command, VelocityCommand):  # skills: services/robot/velocity.py
         reply(request, velocity.handle(sim, command))
         return
-    if isinstance(command, GripperCommand | WaypointsCommand):
+    if isinstance(command, GripperCommand | WaypointsCommand | WaitCommand):
         try:
             _check_caps(sim, command)
         except QueueFull as exc:
@@ -250,11 +251,15 @@ def _check_caps(sim: Simulation, command: object) -> None:
                 f"waypoint queue full: {queued} queued, {len(command.points)} more would pass "
                 f"the cap of {MAX_QUEUED_WAYPOINTS}; wait for some to be reached or replace"
             )
-    elif isinstance(command, GripperCommand) and command.queued:
+    elif (isinstance(command, GripperCommand) and command.queued) or isinstance(
+        command, WaitCommand
+    ):
+        # Queued gripper actions and waits share one cap (3,754 waits were once queued).
         queued = len(nav.queue) - nav.pending_waypoints
         if queued >= MAX_QUEUED_GRIPPER:
             raise QueueFull(
-                f"gripper task queue full: {queued} queued, the cap is {MAX_QUEUED_GRIPPER}"
+                f"task queue full: {queued} gripper actions and waits queued, the cap is "
+                f"{MAX_QUEUED_GRIPPER}; wait for some to be done"
             )
 
 

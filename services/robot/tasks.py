@@ -20,6 +20,7 @@ import weakref
 from typing import Any
 
 from protocol.boxes import box_name, find_box
+from protocol.bus import Throttle
 from protocol.messages import CommandReply, GripperCommand, MapObject, PutCommand, TakeCommand
 from services.robot import translate
 from services.robot.bus import Request, reply
@@ -31,6 +32,10 @@ log = logging.getLogger("apprentice.robot")
 
 #: The commands this module adds to the robot's queryables, by name.
 COMMAND_TYPES: dict[str, type] = {"take": TakeCommand, "put": PutCommand}
+
+#: Refusals are logged once per kind, then at most every 10 s with a count (a flood of
+#: 10,000 takes once logged 10,000 lines).
+REFUSALS = Throttle(log)
 
 # Immediate closes waiting for their paddles, per simulation.
 _closing: weakref.WeakKeyDictionary[Simulation, list[Request]] = weakref.WeakKeyDictionary()
@@ -54,7 +59,8 @@ def handle(sim: Simulation, request: Request) -> bool:
         log.info("accepted %s: %s", type(command).__name__, answer.reason)
     except translate.REFUSALS as exc:
         answer = CommandReply(accepted=False, reason=str(exc))
-        log.info("refused %s: %s", type(command).__name__, exc)
+        name = type(command).__name__
+        REFUSALS.warn(f"refused/{name}", f"refused {name}: {exc}", level=logging.INFO)
     reply(request, answer)
     return True
 
