@@ -32,6 +32,9 @@ def event_id(event: Event) -> EventId:
     """What makes an event unique: (robot, demo, ``boundary <index>`` or the event kind)."""
     if isinstance(event, Boundary):
         return event.robot, event.demo, f"boundary {event.index}"
+    if isinstance(event, DemoSummary) and event.reason.startswith("interrupted"):
+        # Provisional: the demonstration may resume, and its final summary follows.
+        return event.robot, event.demo, "interrupted summary"
     return event.robot, event.demo, _KINDS[type(event)]
 
 

@@ -186,12 +186,13 @@ class Recording:
                     raise OSError(f"short write ({written} of {len(line)} bytes)")
                 written += count
         except OSError:
-            if written:  # a torn line: cut it off, so the log ends on a whole one
-                try:
-                    self._out.truncate(self._size)
-                    self._out.seek(self._size)
-                except OSError as exc:
-                    log.error("%s: cannot cut a torn line off: %s", self.path, exc)
+            # Whatever part of the line reached the file is cut off: the log ends on a
+            # whole line (truncating frees space, so it works on a full disk too).
+            try:
+                self._out.truncate(self._size)
+                self._out.seek(self._size)
+            except OSError as exc:
+                log.error("%s: cannot cut a torn line off: %s", self.path, exc)
             raise
         self._size += written
 

@@ -23,7 +23,7 @@ from protocol.messages import (
     Gap,
     SegmenterParams,
 )
-from services.segmenter.core import BoundaryPoint, Segmenter, Update, segments_of
+from services.segmenter.core import BoundaryPoint, Segmenter, segments_of
 from services.segmenter.sequence import SequenceRule
 
 __all__ = ["DemoState", "History", "Outbox", "Throttle", "TrackerSettings"]
@@ -89,10 +89,9 @@ class DemoState:
         params: SegmenterParams,
         reason: str,
         ended: DemoEnded | None = None,
-        extra: Update | None = None,
     ) -> DemoSummary:
-        """The account of this demonstration so far (``extra``: points not published)."""
-        points = self.points + (list(extra.boundaries) if extra is not None else [])
+        """The account of this demonstration so far."""
+        points = self.points
         t_start = self.started.t
         t_end = ended.t if ended is not None else (self.kept_t or t_start)
         t_end = max(t_end, t_start, *(p.t for p in points))

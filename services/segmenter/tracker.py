@@ -33,12 +33,9 @@ The rules (each broken one is a throttled warning, never an exception):
 
 from __future__ import annotations
 
-import copy
 import logging
 from collections import OrderedDict
 from dataclasses import dataclass, field
-
-import msgspec
 
 from protocol.errors import ApprenticeError
 from protocol.messages import (
@@ -55,7 +52,6 @@ from services.segmenter.bookkeeping import (
 )
 from services.segmenter.core import (
     Segmenter,
-    boundary_message,
 )
 from services.segmenter.feeding import Feeder
 from services.segmenter.sequence import SequenceRule
@@ -298,16 +294,13 @@ class RobotTracker(Feeder):
     ) -> None:
         """Publish ``demo``'s summary and close it.
 
-        ``resumable``: the source went away, so the demonstration may yet go on. Its core
-        is finished on a copy: the summary says what was seen up to now, the boundaries
-        that only the end makes certain are in it but not published on their own, and
-        frames that come back in sequence resume the demonstration (:meth:`_resume`).
+        ``resumable``: the source went away, so the demonstration may yet go on. The
+        summary says what was seen up to now (the boundaries already certain, the frames,
+        the gaps); the core is not finished, and frames of the demonstration that come
+        back resume it (:meth:`_resume`): its final summary follows at its end.
         """
-        if resumable:
-            update = copy.deepcopy(demo.segmenter).finish()
-            boundaries = [boundary_message(self.robot, demo.demo, p) for p in update.boundaries]
-            summary = demo.summary(self.robot, self.settings.params, reason, ended, update)
-            summary = msgspec.structs.replace(summary, boundaries=demo.boundaries + boundaries)
+        if resumable:  # the core goes on: finishing it would end the demonstration
+            summary = demo.summary(self.robot, self.settings.params, reason, ended)
             self._resumable = demo
         else:
             self._emit(demo, demo.segmenter.finish())
