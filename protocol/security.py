@@ -106,7 +106,7 @@ IDENTITIES: dict[str, Identity] = {
     ),
     "segmenter": Identity(
         publishes=(_key("candidates"),),
-        advanced=(_key("boundaries"), _key("demo")),
+        advanced=(_key("boundaries"),),  # not demo: it publishes nothing there
         tokens=("segmenter",),
     ),
     "mirror": Identity(tokens=("mirror",)),

@@ -85,8 +85,9 @@ def demonstrate(stack: Stack, fault: Callable[[], None], *, stop: bool = True) -
     else:
         cleared = now()
     found = wait_summary(stack, demo, SUMMARY_WITHIN + 60 * (not stop))
+    latency = round(now() - cleared, 2)
     measured = judge(stack, demo, found)
-    measured["summary after (s)"] = round(now() - cleared, 2)
+    measured["summary after (s)"] = latency
     measured["reason"] = found["reason"]
     return {"demo": demo, **measured}
 
@@ -215,10 +216,11 @@ def test_a_killed_feature_service_is_closed_from_its_log(stack: Stack) -> None:
     died: list[float] = []
 
     def kill() -> None:
+        demo = current_demo(stack)
         stack.kill("features")
         died.append(now())
         # The segmenter closes the demonstration (its source is gone) within seconds ...
-        wait_until(lambda: interrupted(stack), SUMMARY_WITHIN, "a summary after the death")
+        wait_until(lambda: interrupted(stack, demo), SUMMARY_WITHIN, "a summary after the death")
         died.append(now())
         stack.start("features")  # ... and the restarted service closes it from its log
         stack.wait_alive(("features",))
@@ -229,11 +231,18 @@ def test_a_killed_feature_service_is_closed_from_its_log(stack: Stack) -> None:
     record("kill -9 features", result)
 
 
-def interrupted(stack: Stack) -> bool:
+def interrupted(stack: Stack, demo: str) -> bool:
     return any(
-        e.get("type") == "demo-summary" and e.get("reason", "").startswith("interrupted")
-        for e in stack.events()[-50:]
+        e.get("type") == "demo-summary"
+        and e.get("demo") == demo
+        and e.get("reason", "").startswith("interrupted")
+        for e in stack.events()
     )
+
+
+def current_demo(stack: Stack) -> str:
+    started = [e["demo"] for e in stack.events() if e.get("type") == "demo-started"]
+    return str(started[-1])
 
 
 def test_a_full_output_folder_for_10_s_loses_no_published_frame(stack: Stack) -> None:
@@ -262,22 +271,37 @@ def test_a_killed_robot_ends_the_recording_with_its_summary(stack: Stack) -> Non
     def kill() -> None:
         stack.kill("robot")
         stack.start("robot")
+        stack.wait_alive(("robot",))  # the fault clears: the robot is back
 
     result = demonstrate(stack, kill, stop=False)
+    assert result["summary after (s)"] <= SUMMARY_WITHIN
     record("kill -9 robot", result)
 
 
 def test_every_kept_recording_verifies(stack: Stack) -> None:
-    stack.procs["mirror"].interrupt(timeout=30)
+    folder = stack.out / "recordings"
+    current = stack.procs["mirror"]
+    # Files torn by the full disk or left by the killed mirror are mended on a helper
+    # thread of the running mirror: each earlier file must come to verify.
+    earlier = [p for p in folder.glob("*.rrd") if p.stat().st_mtime < time.time() - 5]
+    wait_until(lambda: not unverified(earlier), 120, "the earlier recordings to verify", 2.0)
+    current.interrupt(timeout=30)
+    bad = unverified(sorted(folder.glob("*.rrd")))
+    print("measured:", MEASURED)
+    assert not bad, bad
+    assert not list(folder.glob("*.mending"))
+
+
+def unverified(paths: list[Path]) -> list[tuple[str, str]]:
+    """The files among ``paths`` that ``rerun rrd verify`` refuses, with why."""
     bad = []
-    for path in sorted((stack.out / "recordings").glob("*.rrd")):
+    for path in paths:
         verify = subprocess.run(
             [str(Path(sys.executable).parent / "rerun"), "rrd", "verify", str(path)],
             capture_output=True,
             text=True,
             check=False,
         )
-        if verify.returncode != 0:
+        if verify.returncode != 0 or "Verification failed" in verify.stderr:
             bad.append((path.name, verify.stderr[-300:]))
-    print("measured:", MEASURED)
-    assert not bad, bad
+    return bad
