@@ -33,6 +33,7 @@ from protocol.bus import Presence, service_name
 from protocol.errors import ApprenticeError
 from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
 from services import launcher
+from services.features import recovery
 from services.logs import add_log_level_argument, setup_logging
 from services.segmenter.params import add_param_arguments, params_from_args
 from services.supervisor import ChildSpec, RestartPolicy, Supervisor
@@ -312,6 +313,7 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     """Supervise the services until ``stop`` is set; 1 when a service exhausted its restarts."""
     (config.out / "logs").mkdir(parents=True, exist_ok=True)
     (config.out / "recordings").mkdir(parents=True, exist_ok=True)
+    recovery.report_open_logs(config.out / "logs", config.robot)  # closed by features
     output = _Output()
     specs = [
         ChildSpec(name, _service_command(config, name), env=child_env(config, name))

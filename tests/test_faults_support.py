@@ -188,18 +188,25 @@ def log_frames(log: Path) -> list[dict[str, Any]]:
 
 
 def judge(stack: Stack, demo: str, found: dict[str, Any]) -> dict[str, Any]:
-    """Hold ``demo``'s summary ``found`` to its log; what was measured.
+    """:func:`judge_log` of ``demo`` in the stack's output folder, as watch saw it."""
+    return judge_log(stack.out, stack.events(), demo, found)
 
-    Live boundaries (as watch printed them), the summary's and ``apprentice segment``'s on
+
+def judge_log(
+    out: Path, events: list[dict[str, Any]], demo: str, found: dict[str, Any]
+) -> dict[str, Any]:
+    """Hold ``demo``'s summary ``found`` to its log under ``out``; what was measured.
+
+    Live boundaries (watch's ``events``), the summary's and ``apprentice segment``'s on
     the log are the same; every frame in the log was used, and the numbers the summary
     lists as missed are not in the log.
     """
-    log = stack.out / "logs" / f"r1-{demo}.features.jsonl"
+    log = out / "logs" / f"r1-{demo}.features.jsonl"
     frames = log_frames(log)
     expected = offline(log)
     want = [essentials(b) for b in expected["boundaries"]]
     assert [essentials(b) for b in found["boundaries"]] == want, (found, expected)
-    live = [essentials(b) for b in boundaries(stack.events(), demo)]
+    live = [essentials(b) for b in boundaries(events, demo)]
     assert live == want, (live, want)
     assert found["frames"] == len(frames) == expected["frames"], (found["frames"], len(frames))
     in_log = {f["seq"] for f in frames}
@@ -218,4 +225,4 @@ def now() -> float:
     return time.monotonic()
 
 
-__all__ = ["Stack", "judge", "now", "summary", "wait_summary"]
+__all__ = ["Stack", "judge", "judge_log", "now", "summary", "wait_summary"]

@@ -46,11 +46,14 @@ class Publishers:
         self.demo = declare(keys.demo_key(robot), DEMO_HISTORY)
         self.all = (self.frames, self.specs, self.demo)
 
-    def publish(self, outputs: Sequence[Output]) -> None:
+    def publish(self, outputs: Sequence[Output], *, mark: bool = True) -> None:
         """Put each output on its key, in order.
 
         A demonstration's start and end go in band on the frames key (its first and last
         message there), and on the demo key for observers that do not read frames.
+        ``mark``: ends are marked beside their logs (see :meth:`_mark_ended`); not on the
+        way out, when the bus may already be gone (a killed ``apprentice up`` takes its
+        router along): the next service closes those again, which changes nothing.
         """
         for output in outputs:
             if isinstance(output, FeatureFrame):
@@ -61,7 +64,7 @@ class Publishers:
                 payload = encode(output)
                 self.frames.put(payload, encoding=JSON)
                 self.demo.put(payload, encoding=JSON)
-                if isinstance(output, DemoEnded) and output.log is not None:
+                if mark and isinstance(output, DemoEnded) and output.log is not None:
                     self._unmarked.append(output)
         if self._unmarked:
             self._mark_ended()

@@ -96,3 +96,20 @@ def recover_open_logs(log_dir: Path, robot: str) -> list[Recovered]:
             )
         out += stream
     return out
+
+
+def report_open_logs(log_dir: Path, robot: str) -> int:
+    """Say which demonstrations of ``robot`` the last run left open; how many.
+
+    ``apprentice up`` calls it as it starts: its feature service closes them from their
+    logs (:func:`recover_open_logs`), so their summaries come once the segmenter is up.
+    """
+    found = open_logs(log_dir, robot)
+    if found:
+        log.warning(
+            "%d demonstration(s) left open by the last run (%s): the feature service closes "
+            "them from their logs as it starts",
+            len(found),
+            ", ".join(path.name for path in found),
+        )
+    return len(found)

@@ -143,7 +143,7 @@ def run(session: zenoh.Session, config: FeaturesConfig, stop: threading.Event) -
                     continue
                 publishers.publish(outputs)
         finally:
-            publishers.publish(engine.close())
+            publishers.publish(engine.close(), mark=False)  # closed again at the next start
             fetcher.join(timeout=config.map_retry + 1.0)
     finally:
         for entity in reversed(declared):

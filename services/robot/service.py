@@ -257,8 +257,9 @@ def _check_caps(sim: Simulation, command: object) -> None:
         # Queued gripper actions and waits share one cap (3,754 waits were once queued).
         queued = len(nav.queue) - nav.pending_waypoints
         if queued >= MAX_QUEUED_GRIPPER:
+            what = "wait" if isinstance(command, WaitCommand) else "gripper task"
             raise QueueFull(
-                f"task queue full: {queued} gripper actions and waits queued, the cap is "
+                f"{what} queue full: {queued} gripper actions and waits queued, the cap is "
                 f"{MAX_QUEUED_GRIPPER}; wait for some to be done"
             )
 
