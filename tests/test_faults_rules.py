@@ -181,12 +181,18 @@ def test_a_failed_write_leaves_whole_lines_and_publishes_only_logged_frames(
     assert any("writable again" in r.getMessage() for r in caplog.records)
 
 
-def test_a_torn_last_line_is_skipped_with_a_warning(tmp_path: Path) -> None:
-    demo = make_demo(4, duration=5.0)
+def written_log(folder: Path, seed: int) -> tuple[Path, list[FeatureFrame]]:
+    """A 5 s feature log of demo-1 in ``folder``, and its frames."""
+    demo = make_demo(seed, duration=5.0)
     frames = list(demo.frames(demo="demo-1"))
-    path = tmp_path / "r1-demo-1.features.jsonl"
+    path = folder / "r1-demo-1.features.jsonl"
     header = FeatureLogHeader(robot="r1", rate=10.0, features=list(demo.specs), demo="demo-1")
     write_log(path, header, frames)
+    return path, frames
+
+
+def test_a_torn_last_line_is_skipped_with_a_warning(tmp_path: Path) -> None:
+    path, frames = written_log(tmp_path, 4)
     with open(path, "ab") as out:
         out.write(b'{"type":"frame","robot":"r1","t":9')
     torn: list[str] = []
@@ -195,11 +201,7 @@ def test_a_torn_last_line_is_skipped_with_a_warning(tmp_path: Path) -> None:
 
 
 def test_a_left_open_log_is_closed_from_the_disk(tmp_path: Path) -> None:
-    demo = make_demo(5, duration=5.0)
-    frames = list(demo.frames(demo="demo-1"))
-    path = tmp_path / "r1-demo-1.features.jsonl"
-    header = FeatureLogHeader(robot="r1", rate=10.0, features=list(demo.specs), demo="demo-1")
-    write_log(path, header, frames)
+    path, frames = written_log(tmp_path, 5)
     assert open_logs(tmp_path, "r1") == [path]
     stream = recover_open_logs(tmp_path, "r1")
     started, ended = stream[0], stream[-1]
