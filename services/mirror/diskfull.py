@@ -41,6 +41,7 @@ class SpaceWatch:
         self.starved = False
         self._checked = -CHECK_PERIOD
         self._lock: int | None = None  # held while this recording lives
+        self._lock_file = folder / ".unused.lock"
 
     @classmethod
     def starting(cls, first: Path, rerun: str | None) -> SpaceWatch:
@@ -51,13 +52,21 @@ class SpaceWatch:
         unfinished by a mirror that was killed: it is mended on a helper thread.
         """
         watch = cls(first.parent)
-        watch._lock = _hold(_lock_path(first))
+        watch._lock_file = _lock_path(first)
+        watch._lock = _hold(watch._lock_file)
         torn = [p for p in first.parent.glob("*.rrd") if p != first and _abandoned(p)]
         if torn and rerun is not None:
             threading.Thread(
                 target=_mend_if_torn, args=(torn, rerun), name="mend-rrd", daemon=True
             ).start()
         return watch
+
+    def release(self) -> None:
+        """The recording was finished whole: drop its lock (nothing to mend later)."""
+        if self._lock is not None:
+            os.close(self._lock)
+            self._lock = None
+            self._lock_file.unlink(missing_ok=True)
 
     def room_again(self, now: float | None = None) -> bool:
         """True once, when space came back after running out (looked at once a period)."""

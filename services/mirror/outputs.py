@@ -297,10 +297,9 @@ class Recording:
     live: tuple[Any, ...] = ()  # the sinks besides the file, attached again with a new file
 
     def rotate_if_full(self, now: float | None = None) -> bool:
-        """Begin the next file once the current one reached the cap; True when it did.
-
-        Call from the thread that logs; a caller then draws again what is not static but
-        must show at once (see :meth:`services.mirror.core.Mirror.restate`).
+        """Begin the next file once the current one reached the cap, or once space came
+        back after a full disk; True when it did. Call from the thread that logs; a caller
+        then draws again what is not static (:meth:`services.mirror.core.Mirror.restate`).
         """
         if self.files is None:
             return False
@@ -327,15 +326,16 @@ class Recording:
     def close(self) -> None:
         """Flush every sink and close them: the .rrd file is complete after this.
 
-        A viewer that cannot be reached makes the flush fail after a few seconds; the
-        file sink is still flushed and finished by ``disconnect``. The viewer server of
-        ``--serve`` stops last, once it has everything.
+        A viewer that cannot be reached makes the flush fail after a few seconds; the file
+        sink is still finished by ``disconnect``. ``--serve``'s server stops last.
         """
         try:
             self.stream.flush(timeout_sec=30.0)
         except RuntimeError as exc:
             log.warning("could not deliver everything to a viewer: %s", exc)
         self.stream.disconnect()
+        if self.files is not None:
+            self.files.space.release()  # finished whole: no mending needed
         if self.server is not None:
             self.server.terminate()
             try:
