@@ -170,12 +170,12 @@ def _mend(path: Path, rerun: str) -> None:
             check=False,
         )
     except (OSError, subprocess.TimeoutExpired) as exc:
-        log.warning("cannot mend %s torn by a full disk: %s", path, exc)
+        log.warning("cannot mend the torn %s: %s", path, exc)
         return
     if done.returncode != 0 or not mended.is_file():
         mended.unlink(missing_ok=True)
         err = done.stderr.decode(errors="replace").strip()[-300:]
-        log.warning("cannot mend %s torn by a full disk: %s", path, err)
+        log.warning("cannot mend the torn %s: %s", path, err)
         return
     os.replace(mended, path)
-    log.info("mended %s (torn by a full disk): it opens and verifies again", path)
+    log.info("mended %s: it opens and verifies again", path)
