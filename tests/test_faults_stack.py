@@ -177,14 +177,15 @@ def test_a_stopped_service_loses_nothing(stack: Stack, service: str, seconds: fl
 
 
 def test_a_feature_service_stopped_past_its_lease_loses_nothing(stack: Stack) -> None:
-    # 12 s: past Zenoh's 10 s lease, so its liveliness goes away and comes back.
+    # 16 s: past Zenoh's 10 s lease, so its liveliness goes away and comes back: the
+    # demonstration is interrupted, then resumed by the frames after the stall.
     def freeze() -> None:
         with stack.stopped("features"):
-            time.sleep(12)
+            time.sleep(16)
 
     result = demonstrate(stack, freeze)
     assert result["reason"] == "ended"
-    record("SIGSTOP features 12 s", result)
+    record("SIGSTOP features 16 s", result)
 
 
 def test_a_router_restart_loses_nothing(stack: Stack) -> None:
