@@ -32,6 +32,7 @@ from protocol import cli_flags, keys, security
 from protocol.bus import Presence, service_name
 from protocol.errors import ApprenticeError
 from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
+from services.features import recovery
 from services.launch import launcher
 from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
 from services.logs import add_log_level_argument, setup_logging
@@ -323,6 +324,7 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     (config.out / "logs").mkdir(parents=True, exist_ok=True)
     (config.out / "recordings").mkdir(parents=True, exist_ok=True)
     services = config.services
+    recovery.report_open_logs(config.out / "logs", config.robot)  # closed by features
     output = _Output()
     specs = [
         ChildSpec(name, _service_command(config, name), env=child_env(config, name))
