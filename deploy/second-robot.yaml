@@ -1,6 +1,6 @@
 # A second robot, r2, on the same bus: one block per robot-bound service, nothing else.
-#   docker compose -f compose.yaml -f deploy/second-robot.yaml up
-#   APPRENTICE_ROBOT=r2 docker compose run --rm console
+#   deploy/compose-up.sh -f deploy/second-robot.yaml      (or docker compose -f compose.yaml
+#   -f deploy/second-robot.yaml up); then APPRENTICE_ROBOT=r2 docker compose run --rm console
 # (extends paths resolve from the project directory, where compose.yaml is.)
 # The segmenter and the mirror of compose.yaml already serve every robot ('*').
 services:
@@ -13,3 +13,12 @@ services:
     extends: { file: compose.yaml, service: features }
     environment:
       APPRENTICE_ROBOT: r2
+  skills-r2:
+    extends: { file: compose.yaml, service: skills }
+    environment:
+      APPRENTICE_ROBOT: r2
+    volumes: !override
+      - skills-r2:/data/skills
+
+volumes:
+  skills-r2:

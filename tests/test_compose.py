@@ -31,8 +31,7 @@ from protocol.session import ZenohOptions, open_session
 REPO = Path(__file__).resolve().parents[1]
 COMPOSE = REPO / "compose.yaml"
 SECOND_ROBOT = REPO / "deploy" / "second-robot.yaml"
-SERVICES = ("robot", "features", "segmenter", "mirror")
-ROUTER_IMAGE = "eclipse/zenoh:1.10.2"
+SERVICES = ("robot", "features", "segmenter", "skills", "mirror")
 
 
 def compose_binary() -> str | None:
@@ -92,10 +91,18 @@ def test_the_resolved_configuration_is_the_deployment_described() -> None:
     config = resolved(profile="console")
     services = config["services"]
     assert set(services) == {"router", *SERVICES, "console"}
-    assert services["router"]["image"] == ROUTER_IMAGE  # pinned, never :latest
-    images = {services[name]["image"] for name in (*SERVICES, "console")}
+    # One image, built once: the router owns the build, every other service only names
+    # the image and never pulls or builds it (so no run/up recreates by image ID).
+    images = {services[name]["image"] for name in services}
     assert images == {"apprentice:local"}
-    assert Path(services["robot"]["build"]["context"]) == REPO
+    assert Path(services["router"]["build"]["context"]) == REPO
+    for name in (*SERVICES, "console"):
+        assert "build" not in services[name], name
+        assert services[name]["pull_policy"] == "never", name
+    assert services["router"]["entrypoint"] == ["python", "/app/deploy/router.py"]
+    assert services["router"]["healthcheck"]["test"] == [
+        *("CMD", "python", "/app/deploy/router.py", "--check", "/etc/zenoh/zenohd.json5")
+    ]
     for name in SERVICES:
         service = services[name]
         env = service["environment"]
@@ -109,9 +116,15 @@ def test_the_resolved_configuration_is_the_deployment_described() -> None:
             "--service",
             name,
         ]
-        assert {"source": "recordings", "target": "/data"}.items() <= service["volumes"][0].items()
-        assert service["init"] is True and service["restart"] == "unless-stopped"
+        assert service["restart"] == "unless-stopped"
+        assert service["depends_on"]["router"]["condition"] == "service_healthy"
         assert "profiles" not in service
+    for name in ("features", "segmenter", "mirror", "robot"):
+        volume = services[name]["volumes"][0]
+        assert {"source": "recordings", "target": "/data"}.items() <= volume.items()
+    skills = services["skills"]
+    assert [(v["source"], v["target"]) for v in skills["volumes"]] == [("skills", "/data/skills")]
+    assert skills["environment"]["APPRENTICE_SKILLS_STORE"] == "/data/skills"
     ports = {int(p["target"]) for p in services["mirror"]["ports"]}
     assert ports == {9090, 9876}
     assert int(services["router"]["ports"][0]["target"]) == 7447
@@ -130,7 +143,32 @@ def test_the_resolved_configuration_is_the_deployment_described() -> None:
     assert console["profiles"] == ["console"]
     assert console["tty"] is True and console["stdin_open"] is True
     assert console["command"][:3] == ["console", "--robot", "r1"]
-    assert "recordings" in config["volumes"]
+    assert set(config["volumes"]) == {"recordings", "skills"}
+
+
+@needs_compose
+def test_every_container_is_hardened_and_the_viewer_has_its_own_network() -> None:
+    config = resolved(profile="console")
+    for name, service in config["services"].items():
+        assert service["cap_drop"] == ["ALL"], name
+        assert service["security_opt"] == ["no-new-privileges:true"], name
+        assert service["read_only"] is True, name
+        assert service["tmpfs"] == ["/tmp:size=64m,mode=1777"], name
+        assert service["init"] is True, name
+        # Every mount is a named volume, a bind of a config file or a secret: nothing
+        # anonymous (the image declares no VOLUME either: test_the_image_...).
+        for volume in service.get("volumes", []):
+            assert volume["type"] in {"volume", "bind"}, (name, volume)
+            assert volume["source"], (name, volume)
+            if volume["type"] == "bind":
+                assert volume["read_only"] is True, (name, volume)
+    networks = {name: set(s["networks"]) for name, s in config["services"].items()}
+    assert networks.pop("router") == {"bus", "edge"}
+    assert networks.pop("mirror") == {"bus", "viewer"}
+    assert set(map(frozenset, networks.values())) == {frozenset({"bus"})}
+    assert config["networks"]["bus"]["internal"] is True  # no way out, nothing published
+    # The viewer binds the mirror's address on its default route: "viewer" alone.
+    assert '--bind "$$viewer"' in config["services"]["mirror"]["command"][0]
 
 
 @needs_compose
@@ -159,23 +197,24 @@ def test_settings_come_from_the_environment() -> None:
 
 
 @needs_compose
-def test_the_overrides_resolve() -> None:
-    local = resolved(COMPOSE, REPO / "deploy" / "local-router.yaml")["services"]["router"]
-    assert local["image"] == "apprentice:local"
-    assert local["entrypoint"] == ["python", "/app/deploy/router.py"]
-    assert local["command"] == ["/etc/zenoh/zenohd.json5"]  # the same file zenohd reads
+def test_the_tls_override_resolves() -> None:
     tls = resolved(COMPOSE, REPO / "deploy" / "tls.yaml", profile="teacher")["services"]
-    assert tls["robot"]["environment"]["APPRENTICE_ZENOH_CONNECT"] == "tls/router:7447"
-    assert tls["teacher"]["environment"]["APPRENTICE_ZENOH_TLS_CA"] == "/run/secrets/ca.pem"
+    for name in (*SERVICES, "teacher"):
+        env = tls[name]["environment"]
+        assert env["APPRENTICE_ZENOH_CONNECT"] == "tls/router:7447", name
+        assert env["APPRENTICE_ZENOH_TLS_CA"] == "/run/secrets/ca.pem", name
+        assert {s["source"] for s in tls[name]["secrets"]} == {f"{name}-password", "ca.pem"}
     assert {s["source"] for s in tls["router"]["secrets"]} >= {"router.pem", "router-key.pem"}
     mounted = {v["target"]: v["source"] for v in tls["router"]["volumes"]}
+    # The router and its healthcheck read the same path: the TLS config.
     assert mounted["/etc/zenoh/zenohd.json5"].endswith("deploy/zenohd-tls.json5")
+    assert tls["router"]["healthcheck"]["test"][-1] == "/etc/zenoh/zenohd.json5"
 
 
 @needs_compose
 def test_a_second_robot_is_one_block_per_service() -> None:
     services = resolved(COMPOSE, SECOND_ROBOT)["services"]
-    for name in ("robot", "features"):
+    for name in ("robot", "features", "skills"):
         first, second = services[name], services[f"{name}-r2"]
         assert second["environment"]["APPRENTICE_ROBOT"] == "r2"
         assert first["environment"]["APPRENTICE_ROBOT"] == "r1"
@@ -184,6 +223,8 @@ def test_a_second_robot_is_one_block_per_service() -> None:
         assert second["entrypoint"] == first["entrypoint"]
         assert second["healthcheck"]["test"] == first["healthcheck"]["test"]
     assert services["robot-r2"]["environment"]["APPRENTICE_WORLD"] == "multi-room"
+    # Each robot's repertoire has its own volume.
+    assert [v["source"] for v in services["skills-r2"]["volumes"]] == ["skills-r2"]
 
 
 def test_the_router_config_is_a_valid_zenoh_router_config(tmp_path: Path) -> None:
@@ -207,15 +248,26 @@ def test_the_image_is_slim_non_root_and_runs_apprentice() -> None:
     lines = [line.strip() for line in (REPO / "Dockerfile").read_text().splitlines()]
     instructions = [line for line in lines if line and not line.startswith("#")]
     # The official base unless a local one is passed (deploy/compose-up.sh, no registry).
-    assert instructions[:2] == ["ARG BASE_IMAGE=python:3.11-slim", "FROM ${BASE_IMAGE}"]
-    users = [line.split()[1] for line in instructions if line.startswith("USER ")]
+    assert instructions[:2] == ["ARG BASE_IMAGE=python:3.11-slim", "FROM ${BASE_IMAGE} AS build"]
+    stages = [i for i, line in enumerate(instructions) if line.startswith("FROM ")]
+    assert len(stages) == 2 and instructions[stages[1]] == "FROM ${BASE_IMAGE}"
+    build, final = instructions[: stages[1]], instructions[stages[1] :]
+    # The build machine's pip settings and CA bundle reach the build stage only.
+    assert any(".build-setting[s]" in line for line in build)
+    assert not any(".build-setting" in line or "pip.conf" in line for line in final)
+    assert not any(line.startswith("VOLUME") for line in instructions)  # no anonymous volume
+    # The final image installs the wheel, never the source tree (no /app/build copy).
+    assert any(line.startswith("COPY --from=build /wheels") for line in final)
+    assert not any(line.startswith(("COPY protocol", "COPY services")) for line in final)
+    users = [line.split()[1] for line in final if line.startswith("USER ")]
     assert users and users[-1] not in {"root", "0"}
-    assert 'ENTRYPOINT ["apprentice"]' in instructions
-    copied = [line.split()[1] for line in instructions if line.startswith("COPY ")]
+    assert 'ENTRYPOINT ["apprentice"]' in final
+    copied = [line.split()[1] for line in build if line.startswith("COPY ")]
     assert copied[0] == "pyproject.toml"  # dependencies come from it before the code
     ignored = (REPO / ".dockerignore").read_text().splitlines()
     assert "tests" in ignored and ".git" in ignored
     assert "deploy/secrets" in ignored and ".env" in ignored  # never baked into the image
+    assert ".build-settings" not in ignored  # the build stage reads it
 
 
 # --- the services of the resolved configuration, as local processes -------------------------

@@ -1,202 +1,190 @@
-"""``docker compose up`` for real: the stack comes up healthy and teaches end to end.
+"""``docker compose`` for real, as a user runs it from a fresh clone.
 
-Runs wherever a Docker engine answers (``.ci/run`` provides one); skipped otherwise.
-``deploy/compose-up.sh`` brings the stack up exactly as a user would (building the local
-base image and running the router from the project image where no registry is
-reachable), under its own project name, ports and credentials. Then: every service is
-``(healthy)``; a scripted demonstration from a client container (``docker compose run
---rm teacher``) gives a boundary that ``apprentice watch`` on the host receives; one
-from the host (``deploy/teach.py``) works too; ``docker compose down`` leaves no
-container, network or volume of the project behind.
+Runs wherever a Docker engine answers (``.ci/run`` provides one); skipped otherwise. In a
+copy of this clone (tests/test_compose_stack.py), under its own project name and ports:
+
+1. ``deploy/compose-up.sh`` brings the stack up: every service, the router and the skills
+   service included, ``(healthy)``, all from one image (one build), every container
+   hardened (no capabilities, no privilege gain, read-only root, non-root user) with
+   named volumes only.
+2. The README's ``docker compose run --rm teacher`` gives boundaries that ``apprentice
+   watch`` on the host receives, and labels that reach a host-side watcher, and it
+   recreates and restarts nothing; neither does a plain ``docker compose up``.
+3. The viewer answers on the host's loopback and nowhere in the compose network.
+4. ``deploy/compose-up.sh -f deploy/tls.yaml``: TLS, and it stays on for the plain
+   commands after it (teacher, up): every container on ``tls/``, the host's ``tcp/``
+   refused, the host's TLS watch served; again nothing recreated by a ``run``.
+5. ``docker compose down --volumes`` leaves no container, network or volume (labelled or
+   anonymous): only the image.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import shutil
 import subprocess
 import sys
-from collections.abc import Iterator
+import time
+import urllib.request
 from pathlib import Path
 
 import pytest
-from conftest import free_port
+from test_compose_stack import SERVICES, LabelWatch, Stack, docker, docker_available
 from test_up_support import Proc, boundaries, wait_until
-
-from protocol import security
-
-REPO = Path(__file__).resolve().parents[1]
-SERVICES = ("robot", "features", "segmenter", "mirror")
-
-
-def docker_available() -> bool:
-    """Whether a Docker engine answers here."""
-    if shutil.which("docker") is None:
-        return False
-    run = subprocess.run(["docker", "info"], capture_output=True, timeout=60)
-    return run.returncode == 0
-
 
 pytestmark = [
     pytest.mark.slow,
     # A first run builds the base and project images: minutes, not the suite's 300 s.
-    pytest.mark.timeout(1800),
+    pytest.mark.timeout(2400),
     pytest.mark.skipif(not docker_available(), reason="no Docker engine (.ci/run starts one)"),
 ]
 
-
-class Stack:
-    """One compose project brought up by deploy/compose-up.sh, with its own settings."""
-
-    def __init__(self, tmp_path: Path) -> None:
-        self.project = f"apprentice-test-{os.getpid()}"
-        self.zenoh_port = free_port()
-        self.secrets = security.Credentials(tmp_path / "secrets")
-        self.env = {k: v for k, v in os.environ.items() if not k.startswith("APPRENTICE_")}
-        self.env.pop("COMPOSE_FILE", None)
-        self.env.update(
-            COMPOSE_PROJECT_NAME=self.project,
-            APPRENTICE_DOTENV="0",  # leave the clone's .env alone
-            APPRENTICE_SECRETS=str(self.secrets.folder),
-            APPRENTICE_ZENOH_PORT=str(self.zenoh_port),
-            APPRENTICE_WEB_PORT=str(free_port()),
-            APPRENTICE_GRPC_PORT=str(free_port()),
-            APPRENTICE_SPEED="max",  # scripted drives: quick and deterministic
-            APPRENTICE_IMAGE="apprentice:test",
-        )
-        self.files = ""
-
-    def up(self) -> str:
-        """Run deploy/compose-up.sh; its output."""
-        run = subprocess.run(
-            ["sh", str(REPO / "deploy" / "compose-up.sh")],
-            cwd=REPO,
-            env=self.env,
-            capture_output=True,
-            text=True,
-            timeout=1500,
-        )
-        assert run.returncode == 0, (
-            f"compose-up failed:\n{run.stdout[-4000:]}\n{run.stderr[-4000:]}"
-        )
-        line = next(line for line in run.stdout.splitlines() if "COMPOSE_FILE=" in line)
-        self.files = line.split("COMPOSE_FILE=", 1)[1].split(",")[0].split(")")[0]
-        return run.stdout
-
-    def compose(self, *args: str, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-        """``docker compose ARGS`` on this project (the files compose-up chose)."""
-        env = dict(self.env, COMPOSE_FILE=self.files)
-        return subprocess.run(
-            ["docker", "compose", *args],
-            cwd=REPO,
-            env=env,
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-        )
-
-    def left_behind(self) -> dict[str, list[str]]:
-        """Containers, networks and volumes still labelled with this project."""
-        label = f"label=com.docker.compose.project={self.project}"
-        found = {}
-        for kind, cmd in (
-            ("containers", ["docker", "ps", "-aq", "--filter", label]),
-            ("networks", ["docker", "network", "ls", "-q", "--filter", label]),
-            ("volumes", ["docker", "volume", "ls", "-q", "--filter", label]),
-        ):
-            out = subprocess.run(cmd, capture_output=True, text=True, timeout=60).stdout
-            found[kind] = out.split()
-        return found
-
-    def host_env(self, user: str) -> dict[str, str]:
-        """The host's environment joining this stack's bus as ``user``."""
-        env = {k: v for k, v in os.environ.items() if not k.startswith("APPRENTICE_")}
-        env.update(security.client_env(user, self.secrets.password_file(user)))
-        return env
-
-    @property
-    def endpoint(self) -> str:
-        """The bus as the host reaches it (the router's published port, loopback)."""
-        return f"tcp/127.0.0.1:{self.zenoh_port}"
-
-
-@pytest.fixture
-def stack(tmp_path: Path) -> Iterator[Stack]:
-    """The stack, up; always taken down after (volumes too)."""
-    stack = Stack(tmp_path)
+IMAGE = "apprentice:test"
+#: Inside the compose network: the viewer's ports on the mirror (refused) and the router.
+PROBE = """
+import json, socket, sys
+out = {}
+for host, port in (("mirror", int(sys.argv[1])), ("mirror", int(sys.argv[2])), ("router", 7447)):
     try:
-        stack.up()
-        yield stack
-    finally:
-        stack.compose("--profile", "teacher", "down", "--volumes", "--remove-orphans")
+        socket.create_connection((host, port), timeout=5).close()
+        out[f"{host}:{port}"] = "open"
+    except OSError as exc:
+        out[f"{host}:{port}"] = type(exc).__name__
+print(json.dumps(out))
+"""
 
 
-def test_compose_up_for_real(stack: Stack, tmp_path: Path) -> None:
-    # Every service is (healthy); the router has no healthcheck of its own: running.
-    ps = stack.compose("ps", "--format", "json")
-    assert ps.returncode == 0, ps.stderr
-    text = ps.stdout.strip()
-    rows = json.loads(text) if text.startswith("[") else [json.loads(x) for x in text.splitlines()]
-    state = {row["Service"]: (row["State"], row.get("Health", "")) for row in rows}
-    assert {name: state.get(name) for name in SERVICES} == dict.fromkeys(
-        SERVICES, ("running", "healthy")
-    ), state
-    assert state["router"][0] == "running"
+def assert_healthy(stack: Stack) -> None:
+    rows = stack.ps()
+    state = {name: (rows[name]["State"], rows[name].get("Health", "")) for name in rows}
+    assert state == dict.fromkeys(SERVICES, ("running", "healthy")), state
 
-    # A scripted demonstration from a client container reaches `apprentice watch` on the host.
-    watch = Proc(
-        "watch",
-        [
-            *(sys.executable, "-m", "services.cli", "watch", "--json", "--mode", "client"),
-            *("--connect", stack.endpoint, "--no-multicast"),
-        ],
-        tmp_path,
-        stack.host_env("watcher"),
-    )
+
+def assert_hardened(stack: Stack) -> None:
+    containers = stack.containers()
+    assert set(containers) == set(SERVICES)
+    # One image for all, the one the tag names: built once.
+    image = json.loads(docker("image", "inspect", IMAGE))[0]["Id"]
+    assert {c["Image"] for c in containers.values()} == {image}
+    named = {f"{stack.project}_recordings", f"{stack.project}_skills"}
+    for name, c in containers.items():
+        host = c["HostConfig"]
+        assert host["CapDrop"] == ["ALL"], name
+        assert "no-new-privileges:true" in host["SecurityOpt"], name
+        assert host["ReadonlyRootfs"] is True, name
+        assert set(host["Tmpfs"]) == {"/tmp"}, name
+        assert host["Privileged"] is False, name
+        assert c["Config"]["User"] == "apprentice", name
+        for mount in c["Mounts"]:
+            if mount["Type"] == "volume":  # named, never anonymous
+                assert mount["Name"] in named, (name, mount)
+            else:
+                assert mount["Type"] == "bind" and mount["RW"] is False, (name, mount)
+    skills = {m["Destination"]: m["Name"] for m in containers["skills"]["Mounts"] if m["Name"]}
+    assert skills == {"/data/skills": f"{stack.project}_skills"}
+
+
+def host_watch(stack: Stack, tmp_path: Path, name: str, tls: bool = False) -> Proc:
+    argv = [sys.executable, "-m", "services.cli", "watch", "--json", "--mode", "client"]
+    argv += ["--connect", stack.endpoint(tls), "--no-multicast"]
+    return Proc(name, argv, tmp_path, stack.host_env("watcher", tls))
+
+
+def teach(stack: Stack, tmp_path: Path, tls: bool = False) -> str:
+    """The README's teacher, plain; its boundaries at the host's watch, its labels too."""
+    before = stack.identities()
+    watch = host_watch(stack, tmp_path, f"watch-{'tls' if tls else 'tcp'}", tls)
+    labels = LabelWatch(stack, tls)
     try:
-        teacher = stack.compose("--profile", "teacher", "run", "--rm", "teacher", timeout=600)
+        teacher = stack.compose("run", "--rm", "teacher")
         assert teacher.returncode == 0, teacher.stdout[-3000:] + teacher.stderr[-3000:]
         taught = [json.loads(line) for line in teacher.stdout.splitlines() if line.startswith("{")]
         assert taught and taught[0]["type"] == "boundary"
-        demo = taught[0]["demo"]
-
-        def seen(demo: str) -> list[dict[str, object]]:
-            return boundaries(watch.json_lines(), demo)
-
-        wait_until(lambda: seen(demo), 60, "the container's boundary at the host's watch")
-
-        # And one from the host, as the teacher identity.
-        host = subprocess.run(
-            [
-                *(sys.executable, str(REPO / "deploy" / "teach.py"), "--mode", "client"),
-                *("--connect", stack.endpoint, "--no-multicast"),
-            ],
-            env=stack.host_env("teacher"),
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
-        assert host.returncode == 0, host.stderr[-3000:]
-        second = json.loads(host.stdout.splitlines()[0])["demo"]
-        assert second != demo
-        wait_until(lambda: seen(second), 60, "the host's boundary at the host's watch")
-
-        # Without credentials the published port refuses the host.
-        refused = subprocess.run(
-            [
-                *(sys.executable, "-m", "services.cli", "health", "--service", "robot"),
-                *("--mode", "client", "--connect", stack.endpoint, "--no-multicast"),
-            ],
-            env={k: v for k, v in os.environ.items() if not k.startswith("APPRENTICE_")},
-            capture_output=True,
-            text=True,
-            timeout=60,
-        )
-        assert refused.returncode != 0
+        demo = str(taught[0]["demo"])
+        found = wait_until(lambda: boundaries(watch.json_lines(), demo), 60, "the host's watch")
+        assert [b["index"] for b in found] == [b["index"] for b in taught]
+        # The skills service labels each closed segment: one per boundary, and the last
+        # after the summary (the segment the demonstration's end closed).
+        wanted = len(taught) + 1
+        got = wait_until(lambda: len(labels.of(demo)) >= wanted and labels.of(demo), 60, "labels")
+        assert sorted(label.index for label in got) == list(range(1, wanted + 1))
     finally:
+        labels.close()
         watch.interrupt()
+    assert stack.identities() == before, "docker compose run --rm teacher recreated a container"
+    return demo
 
-    down = stack.compose("--profile", "teacher", "down", "--volumes", "--remove-orphans")
+
+def assert_viewer_only_on_loopback(stack: Stack) -> None:
+    ports = stack.settings["APPRENTICE_WEB_PORT"], stack.settings["APPRENTICE_GRPC_PORT"]
+    with urllib.request.urlopen(f"http://127.0.0.1:{ports[0]}/", timeout=30) as page:
+        assert page.status == 200
+    probe = stack.compose(
+        *("run", "--rm", "--no-deps", "--entrypoint", "python", "teacher", "-c", PROBE, *ports)
+    )
+    assert probe.returncode == 0, probe.stderr[-2000:]
+    seen = json.loads(probe.stdout.strip().splitlines()[-1])
+    assert seen == {
+        f"mirror:{ports[0]}": "ConnectionRefusedError",
+        f"mirror:{ports[1]}": "ConnectionRefusedError",
+        "router:7447": "open",  # the network itself works: only the viewer is closed
+    }, seen
+
+
+def assert_tls_everywhere(stack: Stack) -> None:
+    assert "COMPOSE_FILE='compose.yaml:deploy/tls.yaml'" in stack.dotenv()
+    for name, c in stack.containers().items():
+        env = dict(e.split("=", 1) for e in c["Config"]["Env"])
+        if name == "router":
+            config = {m["Destination"]: m["Source"] for m in c["Mounts"]}
+            assert config["/etc/zenoh/zenohd.json5"].endswith("deploy/zenohd-tls.json5")
+        else:
+            assert env["APPRENTICE_ZENOH_CONNECT"] == "tls/router:7447", name
+    for tls, code in ((False, 1), (True, 0)):  # the host: tcp/ refused, tls/ served
+        argv = [sys.executable, "-m", "services.cli", "health", "--service", "robot"]
+        argv += ["--mode", "client", "--connect", stack.endpoint(tls), "--no-multicast"]
+        run = subprocess.run(
+            argv, env=stack.host_env("watcher", tls), capture_output=True, timeout=60
+        )
+        assert run.returncode == code, (tls, run.stderr[-2000:])
+
+
+def test_compose_from_a_fresh_clone(tmp_path: Path) -> None:
+    stack = Stack(tmp_path)
+    stack.settings["APPRENTICE_IMAGE"] = IMAGE
+    volumes_before = set(docker("volume", "ls", "-q").split())
+    timings = {}
+    try:
+        started = time.monotonic()
+        stack.up(first=True)
+        timings["up"] = time.monotonic() - started
+        assert "COMPOSE_FILE='compose.yaml'" in stack.dotenv()
+        assert_healthy(stack)
+        assert_hardened(stack)
+        started = time.monotonic()
+        first = teach(stack, tmp_path)
+        timings["teacher"] = time.monotonic() - started
+        assert_viewer_only_on_loopback(stack)
+        before = stack.identities()
+        up = stack.compose("up", "--detach", "--wait")
+        assert up.returncode == 0, up.stderr[-3000:]
+        assert stack.identities() == before, "a plain docker compose up recreated a container"
+
+        started = time.monotonic()
+        stack.up("-f", "deploy/tls.yaml")  # the settings come from .env now
+        timings["tls up"] = time.monotonic() - started
+        assert_tls_everywhere(stack)
+        assert_healthy(stack)
+        assert teach(stack, tmp_path, tls=True) != first
+        before = stack.identities()
+        up = stack.compose("up", "--detach", "--wait")
+        assert up.returncode == 0, up.stderr[-3000:]
+        assert stack.identities() == before, "a plain docker compose up left TLS"
+        assert_tls_everywhere(stack)
+        assert_hardened(stack)
+    finally:
+        down = stack.compose("down", "--volumes", "--remove-orphans")
+        print(f"compose test timings (s): {timings}", file=sys.stderr)
     assert down.returncode == 0, down.stderr
     assert stack.left_behind() == {"containers": [], "networks": [], "volumes": []}
+    assert set(docker("volume", "ls", "-q").split()) <= volumes_before  # nor anonymous ones
+    docker("image", "inspect", IMAGE)  # only the image stays
