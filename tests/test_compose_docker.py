@@ -79,8 +79,26 @@ def assert_hardened(stack: Stack) -> None:
                 assert mount["Name"] in named, (name, mount)
             else:
                 assert mount["Type"] == "bind" and mount["RW"] is False, (name, mount)
-    skills = {m["Destination"]: m["Name"] for m in containers["skills"]["Mounts"] if m["Name"]}
+    skills = {m["Destination"]: m["Name"] for m in containers["skills"]["Mounts"] if m.get("Name")}
     assert skills == {"/data/skills": f"{stack.project}_skills"}
+
+
+def assert_image_clean(stack: Stack) -> None:
+    """Nothing of the build machine in the image: no pip settings, its base's CA bundle."""
+    base = dict(line.split("=", 1) for line in stack.dotenv().splitlines() if "=" in line)
+    base_image = base["APPRENTICE_BASE_IMAGE"].strip("'")
+    script = (
+        "ls -d /etc/pip.conf /tmp/build /app/build /app/protocol 2>/dev/null; pip config list;"
+        " sha256sum /etc/ssl/certs/ca-certificates.crt"
+    )
+    out = docker("run", "--rm", "--entrypoint", "sh", IMAGE, "-c", script)
+    lines = out.splitlines()
+    assert not [line for line in lines if line.startswith("/")], out  # none of those paths
+    assert not [line for line in lines if "index" in line and "no-index" not in line], out
+    assert not [line for line in lines if "find-links" in line or "cert" in line], out
+    bundle = "sha256sum /etc/ssl/certs/ca-certificates.crt"
+    original = docker("run", "--rm", "--entrypoint", "sh", base_image, "-c", bundle)
+    assert lines[-1] == original.strip(), "the image's CA bundle is not its base's"
 
 
 def host_watch(stack: Stack, tmp_path: Path, name: str, tls: bool = False) -> Proc:
@@ -160,6 +178,7 @@ def test_compose_from_a_fresh_clone(tmp_path: Path) -> None:
         assert "COMPOSE_FILE='compose.yaml'" in stack.dotenv()
         assert_healthy(stack)
         assert_hardened(stack)
+        assert_image_clean(stack)
         started = time.monotonic()
         first = teach(stack, tmp_path)
         timings["teacher"] = time.monotonic() - started
