@@ -199,6 +199,8 @@ class Presence:
         self._parse = parse
         self._on_change = on_change
         self._tokens: dict[str, str] = {}  # token key -> name
+        self._names: Counter[str] = Counter()  # name -> tokens alive under it
+        self._frozen: frozenset[str] | None = frozenset()  # the names, until they change
         self._changed = threading.Condition(threading.Lock())
         self._throttle = Throttle(log, interval=30.0)
         self._subscriber: zenoh.Subscriber[None] | None = session.liveliness().declare_subscriber(
@@ -212,12 +214,17 @@ class Presence:
             return
         put = sample.kind == zenoh.SampleKind.PUT
         with self._changed:
-            before = name in self._tokens.values()
-            if put:
+            before = name in self._names
+            if put and key not in self._tokens:
                 self._tokens[key] = name
-            else:
-                self._tokens.pop(key, None)
-            after = name in self._tokens.values()
+                self._names[name] += 1
+            elif not put and self._tokens.pop(key, None) is not None:
+                self._names[name] -= 1
+                if self._names[name] <= 0:
+                    del self._names[name]
+            after = name in self._names
+            if before != after:
+                self._frozen = None
             self._changed.notify_all()
         if before != after and self._on_change is not None:
             try:
@@ -231,7 +238,12 @@ class Presence:
     def alive(self) -> frozenset[str]:
         """The names alive now."""
         with self._changed:
-            return frozenset(self._tokens.values())
+            return self._alive()
+
+    def _alive(self) -> frozenset[str]:
+        if self._frozen is None:
+            self._frozen = frozenset(self._names)
+        return self._frozen
 
     def missing(self, names: Iterable[str]) -> list[str]:
         """Those of ``names`` with no token alive now, in the order given."""
@@ -245,9 +257,7 @@ class Presence:
         """
         test = (lambda alive: want in alive) if isinstance(want, str) else want
         with self._changed:
-            return self._changed.wait_for(
-                lambda: test(frozenset(self._tokens.values())), max(0.0, timeout)
-            )
+            return self._changed.wait_for(lambda: test(self._alive()), max(0.0, timeout))
 
     def close(self) -> None:
         """Undeclare the subscriber (again: nothing; a closed session: logged, not raised)."""
@@ -280,15 +290,28 @@ def alive_now(
     """The names of the tokens alive on ``key_expr``, asked once (waits up to ``timeout`` s).
 
     Every reply is drained, so the query is over when this returns; tokens ``parse``
-    refuses are left out, as in :class:`Presence`.
+    refuses are left out, as in :class:`Presence`. Replies go to a callback, not to
+    Zenoh's default channel: that channel holds 256 replies and, full, blocked the
+    ``get`` itself past any timeout (257 tokens hung it). Zenoh's own cost grows faster
+    than linearly with the answer (10,000 tokens take about 1-3 s on a loaded 2-core
+    machine): ask with a timeout that fits the fleet.
     """
     found: set[str] = set()
-    for reply in session.liveliness().get(key_expr, timeout=timeout):
-        if reply.ok is not None:
-            name = _name(parse, str(reply.ok.key_expr))
-            if name is not None:
+    lock = threading.Lock()
+    done = threading.Event()
+
+    def on_reply(reply: zenoh.Reply) -> None:
+        if reply.ok is None:
+            return
+        name = _name(parse, str(reply.ok.key_expr))
+        if name is not None:
+            with lock:
                 found.add(name)
-    return found
+
+    session.liveliness().get(key_expr, zenoh.handlers.Callback(on_reply, done.set), timeout=timeout)
+    done.wait(timeout + 1.0)  # Zenoh ends the query at its timeout; never wait past it
+    with lock:
+        return set(found)
 
 
 T = TypeVar("T")
