@@ -298,3 +298,42 @@ def velocity_cmd_key(robot: str) -> str:
 def parse_velocity_cmd_key(key: str) -> str:
     """Robot id of a :func:`velocity_cmd_key`."""
     return _parse(key, "cmd", "velocity")
+
+
+# --- shards (issue 25): segmenters sharing the robots of one bus ----------------------------
+# Appended apart, like the skills keys. A shard's token is not under a robot (it serves
+# many), so its first chunk is ``_shards``, which no robot id can be.
+
+SHARDS = "_shards"
+SHARD_RE = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
+
+
+def shard_key(service: str, shard: str = "*", zid: str = "*") -> str:
+    """Liveliness token of one shard (named ``shard``, session ``zid``) of ``service``.
+
+    Every process of a sharded service declares one, so killing it removes its token and
+    the others take its robots (``services.segmenter.shards``).
+    """
+    if service not in SERVICES:
+        raise KeyError_(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
+    if shard != "*" and not SHARD_RE.match(shard):
+        raise KeyError_(
+            f"invalid shard name {shard!r}: expected 1-64 characters of a-z, 0-9, '_', '.' "
+            "or '-', starting with a letter or digit"
+        )
+    if zid != "*" and not re.fullmatch(r"[0-9a-f]{1,64}", zid):
+        raise KeyError_(f"invalid session id {zid!r}: expected up to 64 hex digits")
+    return "/".join((PREFIX, SHARDS, service, shard, zid))
+
+
+def parse_shard_key(key: str) -> tuple[str, str, str]:
+    """``(service, shard, zid)`` of a :func:`shard_key`."""
+    parts = str(key).split("/")
+    head = PREFIX.split("/")
+    if len(parts) != len(head) + 4 or parts[: len(head) + 1] != [*head, SHARDS]:
+        raise KeyError_(
+            f"key {key!r} does not have the form {PREFIX}/{SHARDS}/<service>/<shard>/<zid>"
+        )
+    service, shard, zid = parts[len(head) + 1 :]
+    shard_key(service, shard, zid)  # validates each chunk
+    return service, shard, zid

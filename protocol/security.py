@@ -184,6 +184,7 @@ def access_control(identities: Mapping[str, Identity] = IDENTITIES) -> dict[str,
         tokens = [keys.alive_key(_ANY, service) for service in identity.tokens]
         # One writer per robot (protocol.bus.WriterGuard): a token per writing session.
         tokens += [keys.writer_key(_ANY, service) for service in identity.tokens]
+        tokens += [keys.shard_key(s) for s in identity.tokens if s == "segmenter"]  # shards
         tokens += [f"{key}/@adv/**" for key in identity.advanced]
         if publish:
             rules.append(_rule(f"{user}-publish", ["put", "delete"], "ingress", publish))

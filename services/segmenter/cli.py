@@ -60,6 +60,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="serving '*': wall seconds without any message from a robot with no open "
         "demonstration after which its state, publishers and token are released",
     )
+    parser.add_argument(
+        "--shard",
+        metavar="NAME",
+        help="with --robot '*': run as one shard of several that share the robots of the bus "
+        "(rendezvous hashing over the shards alive; a robot moves within seconds when a shard "
+        "joins or dies, and its open demonstration is recovered from history)",
+    )
     add_log_level_argument(parser)
     add_param_arguments(parser)
     add_zenoh_arguments(parser)
@@ -76,6 +83,7 @@ def config_from_args(args: argparse.Namespace) -> SegmenterConfig:
         idle_timeout=args.idle_timeout,
         end_grace=args.end_grace,
         release_after=args.release_after,
+        shard=args.shard,
     )
 
 

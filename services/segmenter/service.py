@@ -36,7 +36,6 @@ import queue
 import threading
 import time
 from dataclasses import dataclass, field
-from typing import Any
 
 import zenoh
 import zenoh.ext as zext
@@ -56,22 +55,16 @@ from protocol.messages import (
     decode,
     encode,
 )
-from protocol.session import JSON, fetch_history
+from protocol.session import JSON
+from services.segmenter import shards
 from services.segmenter.bookkeeping import TrackerSettings
+from services.segmenter.replay import Item, Replayer
 from services.segmenter.tracker import RobotTracker
 
 log = logging.getLogger("apprentice.segmenter")
 
 #: How often the wall-clock rules (idle timeout, grace periods) are checked, seconds.
 TICK = 0.1
-#: How long a replay of a robot's cached stream may take, seconds.
-HISTORY_TIMEOUT = 2.0
-#: Replays at once, and at most one per robot per this many seconds; bytes per replay.
-MAX_REPLAYS = 4
-REPLAY_EVERY = 5.0
-REPLAY_BYTES = 32 << 20
-#: A pause this long in a history burst ends it, seconds.
-HISTORY_QUIET = 0.3
 
 
 @dataclass(frozen=True)
@@ -87,9 +80,14 @@ class SegmenterConfig:
     inbox_items: int = 200_000  # a few robots' whole cached demonstrations
     inbox_bytes: int = 128 << 20
     release_after: float = 300.0  # '*': a robot idle this long (wall s) is forgotten
+    shard: str | None = None  # '*' shared with other shards (services.segmenter.shards)
 
     def __post_init__(self) -> None:
         keys.validate_robot(self.robot, wildcard=True)
+        if self.shard is not None:
+            keys.shard_key("segmenter", self.shard)  # a valid name, or KeyError_ saying why
+            if self.robot != keys.ANY_ROBOT:
+                raise ApprenticeError(f"a shard serves '*', not robot {self.robot!r}")
         if not self.idle_timeout > 0 or not self.end_grace >= 0:
             raise ApprenticeError(
                 f"idle timeout must be > 0 and end grace >= 0 seconds, got "
@@ -182,9 +180,7 @@ class _Outbox:
             self.release(robot)
 
 
-# (kind, key, payload) as the callbacks hand them over; kind "miss" carries a count,
-# "replay" a list of cached payloads of the key.
-_Item = tuple[str, str, Any]
+_Item = Item
 
 
 class _Service:
@@ -195,7 +191,7 @@ class _Service:
     ) -> None:
         self.config = config
         self.throttle = Throttle(log)
-        self.history = _Replayer(session, inbox, self.throttle)
+        self.history = Replayer(session, inbox, self.throttle)
         self.guard = WriterGuard(session, config.robot, "segmenter", log)
         self.outbox = _Outbox(session, config, self.guard)
         self.settings = TrackerSettings(
@@ -279,70 +275,14 @@ class _Service:
             idle = now - self.last_seen.get(robot, now)
             if tracker.open_demos or idle < self.config.release_after:
                 continue
-            del self.trackers[robot]
-            self.last_seen.pop(robot, None)
-            self.outbox.release(robot)
+            self.forget(robot)
             log.info("%s: no message for %.0f s: released", robot, idle)
 
-
-class _Replayer:
-    """Fetches a robot's cached feature stream on a helper thread, never on the worker.
-
-    One fetch per robot at a time, at most :data:`MAX_REPLAYS` at once, at most one per
-    robot per :data:`REPLAY_EVERY` seconds: a flood of unknown demonstration ids costs a
-    few fetches, not a stall (20 unknown ids once delayed every robot's boundaries 38 s).
-    """
-
-    def __init__(self, session: zenoh.Session, inbox: Inbox[_Item], throttle: Throttle) -> None:
-        self._session = session
-        self._inbox = inbox
-        self._throttle = throttle
-        self._lock = threading.Lock()
-        self._busy: set[str] = set()
-        self._last: dict[str, float] = {}
-        self.started = 0
-
-    def replay(self, robot: str) -> None:
-        now = time.monotonic()
-        with self._lock:
-            if (
-                robot in self._busy
-                or len(self._busy) >= MAX_REPLAYS
-                or now - self._last.get(robot, -REPLAY_EVERY) < REPLAY_EVERY
-            ):
-                return
-            self._busy.add(robot)
-            self._last[robot] = now
-            while len(self._last) > 4096:
-                self._last.pop(next(iter(self._last)))
-            self.started += 1
-        threading.Thread(
-            target=self._fetch, args=(robot,), name=f"replay-{robot}", daemon=True
-        ).start()
-
-    def done(self, key: str) -> None:
-        """The replay of ``key`` was handed to the trackers."""
-        with self._lock:
-            self._busy.discard(keys.robot_of(key))
-
-    def _fetch(self, robot: str) -> None:
-        key = keys.features_key(robot)
-        payloads: list[bytes] = []
-        size = 0
-
-        def take(payload: bytes) -> bool:
-            nonlocal size
-            payloads.append(payload)
-            size += len(payload)
-            return size > REPLAY_BYTES
-
-        try:
-            fetch_history(self._session, key, take, timeout=HISTORY_TIMEOUT, quiet=HISTORY_QUIET)
-        except zenoh.ZError as exc:
-            self._throttle.warn("replay", f"replay of {key} failed: {exc}")
-        if not self._inbox.offer(("replay", key, payloads), size):
-            with self._lock:
-                self._busy.discard(robot)
+    def forget(self, robot: str) -> None:
+        """Drop ``robot``'s tracker, then its publishers, token and writer token."""
+        self.trackers.pop(robot, None)
+        self.last_seen.pop(robot, None)
+        self.outbox.release(robot)
 
 
 def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) -> None:
@@ -351,6 +291,13 @@ def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) 
         "segmenter", max_items=config.inbox_items, max_bytes=config.inbox_bytes
     )
     service = _Service(session, config, inbox)
+    if config.shard is not None:  # its own per-robot subscribers and loop
+        try:
+            shards.serve(session, config.shard, service, inbox, stop)
+        finally:
+            service.outbox.undeclare()
+            service.guard.close()
+        return
     if config.robot != keys.ANY_ROBOT:
         try:  # one segmenter per robot: refuse to be the second
             service.guard.claim(config.robot)
