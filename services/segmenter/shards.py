@@ -107,7 +107,8 @@ class Feeds:
         self._session = session
         self._inbox = inbox
         self._service = service
-        self._feeds: dict[str, tuple[Any, Any, Any]] = {}  # robot -> subscriber, listener, channel
+        # robot -> features key, subscriber, miss listener, channel
+        self._feeds: dict[str, tuple[str, Any, Any, Any]] = {}
 
     @property
     def robots(self) -> set[str]:
@@ -133,13 +134,13 @@ class Feeds:
             self._inbox.offer(("miss", key, miss.nb))
 
         listener = subscriber.sample_miss_listener(on_miss)
-        self._feeds[robot] = (subscriber, listener, subscriber.handler)
+        self._feeds[robot] = (key, subscriber, listener, subscriber.handler)
 
     def close(self, robot: str) -> None:
         """Unsubscribe from ``robot`` (what its channel still holds is discarded)."""
         found = self._feeds.pop(robot, None)
         if found is not None:
-            subscriber, listener, _ = found
+            _, subscriber, listener, _ = found
             listener.undeclare()
             subscriber.undeclare()
 
@@ -147,11 +148,10 @@ class Feeds:
         for robot in list(self._feeds):
             self.close(robot)
 
-    def drain(self) -> list[_Item]:
-        """Every sample waiting in the channels, as inbox items (oversized ones refused)."""
-        items: list[_Item] = []
-        for robot, (_, _, channel) in self._feeds.items():
-            key = keys.features_key(robot)
+    def drain(self) -> list[tuple[str, _Item]]:
+        """Every sample waiting in the channels, as ``(robot, item)`` (oversized refused)."""
+        items: list[tuple[str, _Item]] = []
+        for robot, (key, _, _, channel) in self._feeds.items():
             while (sample := channel.try_recv()) is not None:
                 payload = payload_of(sample, MAX_PAYLOAD_BYTES)
                 if payload is None:
@@ -161,7 +161,7 @@ class Feeds:
                         f"{MAX_PAYLOAD_BYTES} bytes: dropped",
                     )
                     continue
-                items.append(("frame", key, payload))
+                items.append((robot, ("frame", key, payload)))
         return items
 
 
@@ -250,8 +250,8 @@ def serve(
     try:
         while not stop.is_set():
             now = time.monotonic()
-            for item in inbox.drain() + feeds.drain():
-                if keys.robot_of(item[1]) not in feeds:
+            for robot, item in [(keys.robot_of(i[1]), i) for i in inbox.drain()] + feeds.drain():
+                if robot not in feeds:
                     continue  # a replay of a robot handed over meanwhile
                 try:
                     service.handle(item, now)
