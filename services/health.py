@@ -26,6 +26,7 @@ from protocol.bus import Presence
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, add_zenoh_arguments, open_session, options_from_args
 from services.logs import add_log_level_argument, setup_logging
+from services.segmenter import shards
 
 log = logging.getLogger("apprentice.health")
 
@@ -118,6 +119,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     who = f"the {config.service} service of robot {config.robot}"
     with open_session(bounded(options, config.timeout)) as session:
         alive = wait_alive(session, config, deadline - time.monotonic())
+        if alive and config.service == "segmenter":  # which shard serves which robot
+            left = max(0.2, deadline - time.monotonic())
+            who += f" ({shards.describe(shards.served_by(session, config.robot, left))})"
     if alive:
         print(f"{who} is alive ({config.key})")
         return 0

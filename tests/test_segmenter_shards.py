@@ -36,7 +36,7 @@ from test_segmenter_service_support import (
 from protocol import keys
 from protocol.bus import Presence
 from protocol.messages import Boundary, DemoSummary, FeatureFrame
-from services.segmenter.shards import member_of, owner, score
+from services.segmenter.shards import describe, member_of, owner, score, served_by
 from services.segmenter.synthetic import SyntheticDemo, make_demo
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -60,6 +60,10 @@ def test_rendezvous_moves_only_the_share_of_the_shard_that_joins_or_goes() -> No
 
 def test_a_shard_token_names_the_shard_and_its_session() -> None:
     assert member_of(keys.shard_key("segmenter", "east-1", "ab12")) == "east-1/ab12"
+    assert describe({"r1": "east-1"}) == "robot r1 served by shard east-1"
+    assert describe({"r1": "a", "r2": "b", "r3": "a", "r4": ""}) == (
+        "4 robots served: (unsharded) 1, a 2, b 1"
+    )
 
 
 @contextmanager
@@ -157,6 +161,8 @@ def test_a_shard_joining_and_one_killed_mid_demonstration_lose_nothing(
                 to_c = [r for r in ROBOTS if owner(r, names) == "c/3"]
                 assert to_c, "the seeded ids give shard c some robots"
                 assert wait_until(served(to_c, {"c"}), WAIT)  # moved from a live owner
+                expected = {r: owner(r, names).split("/")[0] for r in ROBOTS}  # type: ignore[union-attr]
+                assert wait_until(lambda: served_by(watcher) == expected, WAIT)  # as health says
                 play(lambda f: f[cuts[f[0].robot][0] : cuts[f[0].robot][1]])
                 assert wait_until(
                     lambda: all(

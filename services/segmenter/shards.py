@@ -46,7 +46,7 @@ import zenoh
 import zenoh.ext as zext
 
 from protocol import keys
-from protocol.bus import ADV_PUB, Inbox, Presence, payload_of
+from protocol.bus import ADV_PUB, Inbox, Presence, alive_now, payload_of
 from protocol.errors import KeyError_
 from protocol.messages import MAX_PAYLOAD_BYTES
 
@@ -98,6 +98,34 @@ def publishing_robot(key: str) -> str:
     if not found:
         raise KeyError_(f"not an advanced publisher's token: {key!r}")
     return keys.parse_features_key(head)
+
+
+def served_by(session: zenoh.Session, robot: str = "*", timeout: float = 1.0) -> dict[str, str]:
+    """robot -> name of the shard that writes its segmentation now (``""``: not a shard).
+
+    Asked once, from the writer tokens and the shard tokens (``apprentice health`` shows it).
+    """
+
+    def writer(key: str) -> str:
+        found, _, zid = keys.parse_writer_key(key)
+        return f"{found}/{zid}"
+
+    writers = alive_now(session, keys.writer_key(robot, SERVICE), parse=writer, timeout=timeout)
+    members = alive_now(session, keys.shard_key(SERVICE), parse=member_of, timeout=timeout)
+    names = {m.split("/")[1]: m.split("/")[0] for m in members}
+    return {r: names.get(zid, "") for r, zid in (w.split("/") for w in sorted(writers))}
+
+
+def describe(served: dict[str, str]) -> str:
+    """``served_by``'s answer in words: one robot's shard, or how many robots each serves."""
+    if len(served) == 1:
+        ((robot, name),) = served.items()
+        return f"robot {robot} served by shard {name}" if name else f"robot {robot} unsharded"
+    counts: dict[str, int] = {}
+    for name in served.values():
+        counts[name or "(unsharded)"] = counts.get(name or "(unsharded)", 0) + 1
+    parts = ", ".join(f"{name} {count}" for name, count in sorted(counts.items()))
+    return f"{len(served)} robots served: {parts}" if served else "no robot served"
 
 
 class Feeds:
