@@ -47,6 +47,7 @@ from protocol.messages import (  # noqa: E402
     Boundary,
     DemoEnded,
     DemoStarted,
+    DemoSummary,
     SegmenterParams,
     SegmentStream,
     decode,
@@ -129,6 +130,7 @@ def generator_main(endpoint: str, robots: list[str], seconds: float) -> None:
         "late": late,
         "sent": sent,
         "expected": {r: prepared[r]["expected"] for r in robots},
+        "ticks": ticks,
     }
     print(json.dumps(result), flush=True)
     sys.stdin.readline()  # keep the caches up until the parent is done
@@ -160,6 +162,14 @@ class Arrivals:
     def summaries(self) -> int:
         with self.lock:
             return sum(b'"demo-summary"' in p[:40] for _, p in self.raw)
+
+    def complete(self, ticks: dict[str, int]) -> int:
+        """How many robots' summaries say every frame was segmented, none missed."""
+        with self.lock:
+            found = [decode(p, SegmentStream) for _, p in self.raw if b'"demo-summary"' in p[:40]]
+        whole = {m.robot for m in found if isinstance(m, DemoSummary) and m.missed == 0
+                 and m.frames == ticks.get(m.robot)}  # fmt: skip
+        return len(whole)
 
     def boundaries(self) -> list[tuple[float, Boundary]]:
         with self.lock:
@@ -236,18 +246,29 @@ def _start_generators(endpoint: str, robots: list[str], count: int, seconds: flo
     return gens
 
 
-def _kill_one(shard: subprocess.Popen[str], writers: Presence, tokens: Presence) -> dict[str, Any]:
-    """SIGKILL shard s0; how long until each of its robots had another writer."""
-    before = writers_of(writers, tokens)
-    victims = sorted(r for r, name in before.items() if name == "s0")
-    cpu = psutil.Process(shard.pid).cpu_times()
-    os.kill(shard.pid, signal.SIGKILL)
+def _zids(writers: Presence) -> dict[str, str]:
+    return dict(w.split("/") for w in writers.alive())  # robot -> the writing session
+
+
+def _kill_one(
+    shards: list[subprocess.Popen[str]], writers: Presence, tokens: Presence, args: Any
+) -> dict[str, Any]:
+    """SIGKILL shard s0 (``--restart``: and start it again at once); how long until each
+    of its robots had a writer again (another session)."""
+    zid = next((m.split("/")[1] for m in tokens.alive() if m.startswith("s0/")), None)
+    before = _zids(writers)
+    dead = zid or next(iter(before.values()))  # the classic segmenter: the only writer
+    victims = sorted(r for r, z in before.items() if z == dead)
+    cpu = psutil.Process(shards[0].pid).cpu_times()
+    os.kill(shards[0].pid, signal.SIGKILL)
     killed = time.monotonic()
+    if args.restart:
+        shards.append(shard_process(args.endpoint, 0, args.shards == 0))
     back: dict[str, float] = {}
     while len(back) < len(victims) and time.monotonic() - killed < 60:
-        now_writers = writers_of(writers, tokens)
+        now = _zids(writers)
         for r in victims:
-            if r not in back and now_writers.get(r, "s0") not in ("s0", "?"):
+            if r not in back and now.get(r, dead) != dead:
                 back[r] = time.monotonic() - killed
         time.sleep(0.02)
     return {"victims": victims, "back": back, "cpu": cpu.user + cpu.system}
@@ -255,7 +276,7 @@ def _kill_one(shard: subprocess.Popen[str], writers: Presence, tokens: Presence)
 
 def bench(args: argparse.Namespace) -> None:
     """One run: generators, shards, collection, the numbers."""
-    endpoint = free_endpoint()
+    endpoint = args.endpoint = free_endpoint()
     session = open_session(ZenohOptions(listen=(endpoint,), multicast=False))
     robots = robot_ids(args.robots)
     print(
@@ -282,23 +303,23 @@ def bench(args: argparse.Namespace) -> None:
             gen.stdin.flush()
         if args.kill:
             time.sleep(max(0.0, go + args.seconds / 2 - time.monotonic()))
-            kill = _kill_one(shards[0], writers, tokens)
+            kill = _kill_one(shards, writers, tokens, args)
         results = [json.loads(gen.stdout.readline()) for gen in gens if gen.stdout is not None]
         wall = time.monotonic() - go
         cpu = []
         for n, (p, b) in enumerate(zip(procs, before, strict=True)):
             spent = kill["cpu"] if kill and n == 0 else p.cpu_times().user + p.cpu_times().system
             cpu.append((spent - b.user - b.system) / wall)
-        rss = (
-            [p.memory_info().rss for p in procs[1 : len(shards)]]
-            if kill
-            else [p.memory_info().rss for p in procs[: len(shards)]]
-        )
+        live = [psutil.Process(p.pid) for p in shards if p.poll() is None]
+        rss = [p.memory_info().rss for p in live]
+        if args.restart:  # the new s0 counts as s0, from its start
+            again = live[-1].cpu_times()
+            cpu[0] += (again.user + again.system) / wall
         served = writers_of(writers, tokens)
         deadline = time.monotonic() + 60
         while arrivals.summaries() < len(robots) and time.monotonic() < deadline:
             time.sleep(0.1)
-        report(args, results, arrivals, cpu, rss, served, kill, len(shards))
+        report(args, results, arrivals, cpu, rss, served, kill, max(1, args.shards))
     finally:
         for gen in gens:
             if gen.stdin is not None:
@@ -355,8 +376,10 @@ def report(
           f"generators {sum(cpu[k:]) * 100:.1f} %")  # fmt: skip
     total = sum(len(v) for v in expected.values())
     verdict = "ALL EQUAL to the core" if equal else "MISMATCH"
-    print(f"  boundaries: {len(first)} distinct of {total} expected, {verdict}; "
-          f"summaries {arrivals.summaries()} of {args.robots}")  # fmt: skip
+    ticks = {r: res["ticks"] for res in results for r in res["expected"]}
+    print(f"  boundaries: {len(first)} distinct of {total} expected, {verdict}; summaries "
+          f"{arrivals.summaries()}, {arrivals.complete(ticks)} of {args.robots} with every "
+          "frame segmented and none missed")  # fmt: skip
     print(f"  boundary lag: {lag_line(lag[False])}")
     if kill:
         back = sorted(kill["back"].values())
@@ -375,6 +398,7 @@ def main() -> None:
     parser.add_argument("--generators", type=int, default=0, help="default: one per 200 robots")
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--kill", action="store_true", help="SIGKILL shard s0 halfway")
+    parser.add_argument("--restart", action="store_true", help="with --kill: start s0 again")
     args = parser.parse_args()
     if args.role == "generator":
         generator_main(args.endpoint, args.ids.split(","), args.seconds)

@@ -223,10 +223,10 @@ class _Service:
             )
             return
         if kind == "replay":
-            self.history.done(key)
-            for cached in payload:
+            for cached in (*payload, *self.history.done(key)):
                 self._message(key, cached, now)
             return
+        self.history.keep(key, payload)  # a replay on its way: handed over after it too
         self._message(key, payload, now)
 
     def _message(self, key: str, payload: bytes, now: float) -> None:
