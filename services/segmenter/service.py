@@ -60,9 +60,9 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
+from services.segmenter import shards
 from services.segmenter.bookkeeping import TrackerSettings
-from services.segmenter.replay import Item as _Item
-from services.segmenter.replay import Replayer
+from services.segmenter.replay import Item, Replayer
 from services.segmenter.tracker import RobotTracker
 
 log = logging.getLogger("apprentice.segmenter")
@@ -84,9 +84,14 @@ class SegmenterConfig:
     inbox_items: int = 200_000  # a few robots' whole cached demonstrations
     inbox_bytes: int = 128 << 20
     release_after: float = 300.0  # '*': a robot idle this long (wall s) is forgotten
+    shard: str | None = None  # '*' shared with other shards (services.segmenter.shards)
 
     def __post_init__(self) -> None:
         keys.validate_robot(self.robot, wildcard=True)
+        if self.shard is not None:
+            keys.shard_key("segmenter", self.shard)  # a valid name, or KeyError_ saying why
+            if self.robot != keys.ANY_ROBOT:
+                raise ApprenticeError(f"a shard serves '*', not robot {self.robot!r}")
         if not self.idle_timeout > 0 or not self.end_grace >= 0:
             raise ApprenticeError(
                 f"idle timeout must be > 0 and end grace >= 0 seconds, got "
@@ -179,6 +184,9 @@ class _Outbox:
             self.release(robot)
 
 
+_Item = Item
+
+
 class _Service:
     """The processing side: decode, route to the robot's tracker, apply wall-clock rules."""
 
@@ -219,10 +227,10 @@ class _Service:
             )
             return
         if kind == "replay":
-            self.history.done(key)
-            for cached in payload:
+            for cached in (*payload, *self.history.done(key)):
                 self._message(key, cached, now)
             return
+        self.history.keep(key, payload)  # a replay on its way: handed over after it too
         self._message(key, payload, now)
 
     def _message(self, key: str, payload: bytes, now: float) -> None:
@@ -276,10 +284,14 @@ class _Service:
             idle = now - self.last_seen.get(robot, now)
             if tracker.open_demos or idle < self.config.release_after:
                 continue
-            del self.trackers[robot]
-            self.last_seen.pop(robot, None)
-            self.outbox.release(robot)
+            self.forget(robot)
             log.info("%s: no message for %.0f s: released", robot, idle)
+
+    def forget(self, robot: str) -> None:
+        """Drop ``robot``'s tracker, then its publishers, token and writer token."""
+        self.trackers.pop(robot, None)
+        self.last_seen.pop(robot, None)
+        self.outbox.release(robot)
 
 
 def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) -> None:
@@ -288,6 +300,13 @@ def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) 
         "segmenter", max_items=config.inbox_items, max_bytes=config.inbox_bytes
     )
     service = _Service(session, config, inbox)
+    if config.shard is not None:  # its own per-robot subscribers and loop
+        try:
+            shards.serve(session, config.shard, service, inbox, stop)
+        finally:
+            service.outbox.undeclare()
+            service.guard.close()
+        return
     if config.robot != keys.ANY_ROBOT:
         try:  # one segmenter per robot: refuse to be the second
             service.guard.claim(config.robot)
