@@ -152,6 +152,9 @@ def test_the_feature_service_handlers_survive_the_flood(
             ranges=[8.0] * 31,
         )
         outputs: list[Any] = []
+        # The flood's last message came at wall time len(hostile); the gate takes a new
+        # robot clock once the old one has been silent for a second of wall time.
+        quiet = float(len(hostile)) + 2.0
         for k in range(10):
             t = round(5000.0 + k * 0.1, 3)
             for kind, message in (
@@ -159,7 +162,8 @@ def test_the_feature_service_handlers_survive_the_flood(
                 ("detections", Detections(robot="r1", t=t)),
                 ("scan", msgspec.structs.replace(scan, t=t)),
             ):
-                outputs += _handle(engine, kind, encode(message), 0.0, limiter, None, gate)
+                now = quiet + k * 0.1
+                outputs += _handle(engine, kind, encode(message), now, limiter, None, gate)
     finally:
         logging.disable(logging.NOTSET)
     assert any(isinstance(o, FeatureFrame) for o in outputs)
