@@ -162,3 +162,17 @@ def test_a_box_not_at_its_taught_place_is_searched_for_with_the_camera() -> None
     for i in range(150):
         ctrl.update(Context(at(i * 0.1, 2.5, 0.0, theta=i * 0.06), [], {"red-1": (3.0, 0.0)}))
     assert any("not in view at its place" in n for n in ctrl.notes)
+
+
+def test_a_box_the_camera_placed_in_the_way_is_passed_round() -> None:
+    step = Step("b4", "search", {"speed": 0.4}, EndEvent("object.blue.1", "appear"))
+    ctrl = Controller(step, next_target="object.blue.1")
+    ctrl.estimates = {"red-1": (1.0, 0.2), "blue-1": (3.0, 0.0)}  # red-1 just left of the way
+    v, w, _ = ctrl.update(Context(at(0.0, 0.0, 0.0), [], {"blue-1": (3.0, 0.0)}))
+    assert w < 0 and v <= 0.2  # turns right, slowly, round red-1
+    ctrl.estimates["red-1"] = (1.0, 1.0)  # well clear of the way: straight on to blue-1
+    v, w, _ = ctrl.update(Context(at(0.1, 0.0, 0.0), [], {"blue-1": (3.0, 0.0)}))
+    assert v > 0.2 and abs(w) < 0.1
+    ctrl.estimates["red-1"] = (1.0, 0.2)  # the box held is never in the way
+    v, w, _ = ctrl.update(Context(at(0.2, 0.0, 0.0, holding="red-1"), [], {"blue-1": (3.0, 0.0)}))
+    assert abs(w) < 0.1

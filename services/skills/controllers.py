@@ -16,8 +16,10 @@ laser features and camera detections, and the map as it was taught) into a body 
   else to its taught place, and search there (:class:`Search`);
 - ``back-off``: reverse;
 - ``carry``, ``search``, ``open-space``: find the next step's box the same way (the step's
-  end event is that box coming into view); with no box to find, head for the step's
-  taught end place (none: drive on, turning as taught); after a put-down, back off first.
+  end event is that box coming into view), steering round the boxes the camera has
+  placed on the way (the laser passes over boxes); with no box to find, head for the
+  step's taught end place (none: drive on, turning as taught); after a put-down, back
+  off first.
 
 The gains are stated constants, not fitted per run.
 """
@@ -51,6 +53,12 @@ VANTAGES = 6
 MOVED = 0.3
 #: A box out of view for less than this (s) is a camera dropout: wait, do not search.
 LOST_GRACE = 1.0
+#: Boxes in the way (the laser does not see them; the camera placed them): one nearer
+#: than CLEAR_AHEAD ahead and within CLEAR_SIDE of the line (the body's half diagonal,
+#: a box's half diagonal and a margin) is passed round at CLEAR_SPEED at most (m, m/s).
+CLEAR_AHEAD = 1.2
+CLEAR_SIDE = 0.7
+CLEAR_SPEED = 0.2
 
 
 def clip(x: float, limit: float) -> float:
@@ -179,15 +187,32 @@ class Controller:
             wanted = box_id(self.next_target)
             seen = next((d for d in ctx.detections if d.object_id == wanted), None)
             if seen is not None:
-                return self.speed, clip(K_BEARING * seen.bearing, MAX_TURN), False
+                v, w = self.speed, clip(K_BEARING * seen.bearing, MAX_TURN)
+                return (*self._clear(s, v, w, wanted), False)
             found = self._find(ctx, wanted)
             if found is not None:
-                return (*found, False)
+                return (*self._clear(s, *found, wanted), False)
         place = self.end_place()
         if place is not None:
             return (*heading_to(s, place[0], place[1], self.speed), False)
         turn = {"left": 0.3, "right": -0.3}.get(str(self.step.params.get("turn")), 0.0)
         return self.speed, turn, False
+
+    def _clear(self, s: TrackSample, v: float, w: float, goal: str) -> tuple[float, float]:
+        """Steer round a box the camera placed in the way (the laser passes over boxes):
+        one within CLEAR_SIDE of the line ahead, nearer than CLEAR_AHEAD, turns the robot
+        away from it, harder the nearer the line; the box sought and the held one do not."""
+        cos, sin = math.cos(s.theta), math.sin(s.theta)
+        for box, (bx, by) in self.estimates.items():
+            if box in (goal, s.holding):
+                continue
+            ahead_m = (bx - s.x) * cos + (by - s.y) * sin
+            side = -(bx - s.x) * sin + (by - s.y) * cos
+            if 0.0 < ahead_m < CLEAR_AHEAD and abs(side) < CLEAR_SIDE:
+                away = -1.0 if side > 0 else 1.0  # a box on the left: turn right
+                turn = max(0.3, MAX_TURN * (1.0 - abs(side) / CLEAR_SIDE))
+                return min(v, CLEAR_SPEED), away * turn
+        return v, w
 
     def _saw(self, ctx: Context, d: Detection) -> None:
         place = seen_at(ctx.sample, d)
