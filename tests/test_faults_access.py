@@ -10,6 +10,7 @@ segmenter on ``demo``, through which a DemoEnded was once forged) is an error to
 from __future__ import annotations
 
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -17,6 +18,7 @@ from typing import Any
 
 import pytest
 import zenoh
+from test_security import bus, credentials
 from test_up_support import wait_until
 
 from protocol import keys, security
@@ -29,6 +31,7 @@ from services.segmenter.service import SegmenterConfig
 from services.segmenter.service import run as run_segmenter
 
 ROBOT = "r1"
+__all__ = ["bus", "credentials"]  # the secured-bus fixtures of the security tests
 
 
 @contextmanager
@@ -97,3 +100,20 @@ def test_the_access_list_is_what_the_service_declares(
         advanced, tokens = declared(watcher, zid)
     assert advanced == want, f"{service}: declares {sorted(advanced)}, allowed {sorted(want)}"
     assert tokens == set(identity.tokens)
+
+
+def test_the_segmenter_cannot_put_on_demo(bus: tuple[str, Any]) -> None:
+    # A DemoEnded forged through the segmenter's identity was once printed by watch.
+    _, client = bus
+    listener = client("watcher")
+    got: list[bytes] = []
+    key = keys.demo_key(ROBOT)
+    sub = listener.declare_subscriber(key, lambda s: got.append(s.payload.to_bytes()))
+    segmenter, features = client("segmenter"), client("features")
+    time.sleep(0.3)
+    segmenter.put(key, b"from-segmenter")
+    features.put(key, b"from-features")
+    wait_until(lambda: b"from-features" in got, 5, "the feature service's event")
+    time.sleep(0.3)
+    sub.undeclare()
+    assert got == [b"from-features"]
