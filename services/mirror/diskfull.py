@@ -54,11 +54,14 @@ class SpaceWatch:
         watch = cls(first.parent)
         watch._lock_file = _lock_path(first)
         watch._lock = _hold(watch._lock_file)
-        torn = [p for p in first.parent.glob("*.rrd") if p != first and _abandoned(p)]
-        if torn and rerun is not None:
-            threading.Thread(
-                target=_mend_if_torn, args=(torn, rerun), name="mend-rrd", daemon=True
-            ).start()
+        others = [p for p in first.parent.glob("*.rrd") if _lock_path(p) != watch._lock_file]
+        for lock in sorted({_lock_path(p) for p in others}) if rerun is not None else []:
+            fd = _take_abandoned(lock)  # held while mending: no other mirror mends it too
+            if fd is not None:
+                files = [p for p in others if _lock_path(p) == lock]
+                threading.Thread(
+                    target=_mend_if_torn, args=(files, lock, fd, rerun), name="mend-rrd"
+                ).start()
         return watch
 
     def release(self) -> None:
@@ -97,7 +100,7 @@ def mend(path: Path, rerun: str | None) -> threading.Thread | None:
     if rerun is None:
         log.warning("%s was torn by a full disk and no rerun binary can mend it", path)
         return None
-    thread = threading.Thread(target=_mend, args=(path, rerun), name="mend-rrd", daemon=True)
+    thread = threading.Thread(target=_mend, args=(path, rerun), name="mend-rrd")
     thread.start()
     return thread
 
@@ -117,37 +120,37 @@ def _hold(lock: Path) -> int | None:
     return fd  # kept open (and locked) for the life of the process
 
 
-def _abandoned(path: Path) -> bool:
-    """Whether the recording ``path`` belongs to has no living mirror (its lock is free)."""
-    lock = _lock_path(path)
+def _take_abandoned(lock: Path) -> int | None:
+    """The lock ``lock``, locked, if no living mirror holds it (else None)."""
     if not lock.exists():
-        return False  # not written by a mirror that locks: leave it alone
+        return None  # not written by a mirror that locks: leave it alone
     try:
         fd = os.open(lock, os.O_RDWR)
     except OSError:
-        return False
+        return None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
-        return False  # held: its mirror lives
+        os.close(fd)
+        return None  # held: its mirror lives (or another mirror is mending it)
+    return fd
+
+
+def _mend_if_torn(paths: list[Path], lock: Path, fd: int, rerun: str) -> None:
+    try:
+        for path in paths:
+            try:
+                verify = subprocess.run(
+                    [rerun, "rrd", "verify", str(path)], capture_output=True, timeout=300
+                )
+            except (OSError, subprocess.TimeoutExpired):
+                continue
+            if verify.returncode != 0 or b"Verification failed" in verify.stderr:
+                log.warning("%s was left unfinished (its mirror was killed?): mending it", path)
+                _mend(path, rerun)
+        lock.unlink(missing_ok=True)  # looked at once: not again
     finally:
-        os.close(fd)  # closing also releases it
-    return True
-
-
-def _mend_if_torn(paths: list[Path], rerun: str) -> None:
-    for path in paths:
-        try:
-            verify = subprocess.run(
-                [rerun, "rrd", "verify", str(path)], capture_output=True, timeout=300, check=False
-            )
-        except (OSError, subprocess.TimeoutExpired):
-            continue
-        if verify.returncode != 0 or b"Verification failed" in verify.stderr:
-            log.warning("%s was left unfinished (its mirror was killed?): mending it", path)
-            _mend(path, rerun)
-    for lock in {_lock_path(path) for path in paths}:  # looked at once: not again
-        lock.unlink(missing_ok=True)
+        os.close(fd)
 
 
 def _mend(path: Path, rerun: str) -> None:
