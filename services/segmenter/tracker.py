@@ -34,6 +34,7 @@ The rules (each broken one is a throttled warning, never an exception):
 from __future__ import annotations
 
 import logging
+import math
 from collections import OrderedDict
 from dataclasses import dataclass, field
 
@@ -211,12 +212,16 @@ class RobotTracker(Feeder):
         self._source_lost = None
         self._source_seen = True
 
+    def _lost_for(self, demo: DemoState, now: float) -> float:
+        """Seconds since the source went away and ``demo``'s last frame (-inf: not gone)."""
+        if self._source_lost is None:
+            return -math.inf
+        return now - max(self._source_lost, demo.last_frame_wall)
+
     def tick(self, now: float) -> None:
         """Apply the wall-clock rules: a lost source, a proposal whose rival stopped, idling."""
         demo, proposal = self._open, self._proposal
-        lost = self._source_lost
-        quiet = lost is not None and demo is not None and now - max(lost, demo.last_frame_wall)
-        if demo is not None and quiet is not False and quiet >= self.settings.end_grace:
+        if demo is not None and self._lost_for(demo, now) >= self.settings.end_grace:
             self._finish(
                 demo,
                 "interrupted: the feature service went away (its liveliness token is gone)",
