@@ -24,7 +24,6 @@ from protocol.messages import (
     encode,
     to_builtins,
 )
-from services.segmenter import methods
 
 #: Wall seconds a label waits for its boundary to be printed before it is printed anyway.
 LABEL_WAIT = 2.0
@@ -56,8 +55,8 @@ def format_event(event: Event) -> list[str]:
         return [f"{head} ended at t={event.t:.2f} s after {event.frames} frames{where}"]
     lines = [
         f"{head} summary  {len(event.boundaries)} boundaries, {len(event.segments)} segments, "
-        f"t={event.t_start:.2f}-{event.t_end:.2f} s  (method {methods.label(event.params)}: "
-        f"{methods.describe(event.params)})"
+        f"t={event.t_start:.2f}-{event.t_end:.2f} s  (method {event.method}: "
+        f"{event.params.describe()})"
     ]
     for segment in event.segments:
         lines.append(

@@ -79,6 +79,7 @@ from protocol.messages.robot import (
 from protocol.messages.segmentation import (
     LOG_FORMAT,
     LOG_VERSION,
+    METHOD_PARAMS,
     Boundary,
     Candidate,
     CandidateKind,
@@ -97,6 +98,7 @@ from protocol.messages.segmentation import (
     Segment,
     SegmenterParams,
     SegmentStream,
+    method_label,
 )
 from protocol.messages.skills import (
     BehaviorInfo,
@@ -127,6 +129,7 @@ __all__ = [
     "MAX_OBJECTS",
     "MAX_PAYLOAD_BYTES",
     "MAX_POINTS",
+    "METHOD_PARAMS",
     "AnyCommand",
     "BehaviorInfo",
     "BehaviorRenamed",
@@ -199,6 +202,7 @@ __all__ = [
     "WorldMap",
     "decode",
     "encode",
+    "method_label",
     "nesting_depth_exceeds",
     "to_builtins",
 ]
