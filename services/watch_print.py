@@ -125,7 +125,8 @@ class Printer:
         self.conflicts: list[EventId] = []
         self.book = LabelBook()
         self._held: dict[LabelId, tuple[Shown, float]] = {}
-        self._printed: set[LabelId] = set()
+        #: Each label printed: its (behavior, name) as printed (or as a rename line renamed it).
+        self._printed: dict[LabelId, tuple[str, str]] = {}
 
     def event(self, event: Event, now: float = 0.0) -> None:
         """Print ``event`` unless it was printed before; report it if it contradicts that."""
@@ -146,15 +147,30 @@ class Printer:
             if self.book.names.get((message.robot, message.behavior)) == message.name:
                 return  # heard before (history, a restarted service)
             for shown in self.book.add(message):
-                self._update_held(shown)
+                if not self._update_held(shown) and shown.id in self._printed:
+                    self._printed[shown.id] = (shown.label.behavior, shown.name)
             self._write(message, format_rename(message))
             return
+        key = label_id(message)
+        first = key not in self.book.labels
         for shown in self.book.add(message):
             if shown.first:
                 self._held[shown.id] = (shown, now)
-            elif not self._update_held(shown) and shown.id == label_id(message):
-                self._write(message, format_label(shown, again=True))
+            else:
+                self._update_held(shown)
+        if not first and key not in self._held:
+            self._again(Shown(message, self.book.shown[key], False))
         self.release(now)
+
+    def _again(self, shown: Shown) -> None:
+        """A segment labeled again: printed when what a reader sees changed (the name; in
+        JSON the behavior id too), not for a name it showed already."""
+        was = self._printed.get(shown.id)
+        now = (shown.label.behavior, shown.name)
+        if was is None or was == now or (not self._config.json and was[1] == now[1]):
+            return
+        self._printed[shown.id] = now
+        self._write(shown.label, format_label(shown, again=True))
 
     def _update_held(self, shown: Shown) -> bool:
         held = self._held.get(shown.id)
@@ -174,7 +190,7 @@ class Printer:
             ):
                 del self._held[key]
                 if key not in self._printed:
-                    self._printed.add(key)
+                    self._printed[key] = (shown.label.behavior, shown.name)
                     self._write(shown.label, format_label(shown))
 
     def _conflict(self, key: EventId, first: bytes, other: bytes) -> None:

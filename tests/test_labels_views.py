@@ -141,3 +141,29 @@ def test_the_help_wraps_at_word_boundaries_beside_its_keys_and_fits_the_width() 
         for line in text.splitlines():
             if line.startswith(" " * (KEY_CELLS + 2)):
                 assert line[KEY_CELLS + 2] != " "
+
+
+def test_a_segment_labeled_again_prints_only_when_its_name_changed() -> None:
+    out, json_out = io.StringIO(), io.StringIO()
+    text = _Printer(WatchConfig(), out, None, io.StringIO())
+    as_json = _Printer(WatchConfig(json=True), json_out, None, io.StringIO())
+    for printer in (text, as_json):
+        printer.event(boundary(1), 0.0)
+        printer.event(boundary(2), 0.0)
+        printer.label(label(1, "b1", "corridor-follow"), now=0.0)
+        printer.label(label(2, "b2", "wall-follow-right"), now=0.0)
+        # Learning re-clustered: segment 1 moved to b2 under the same name, 2 to b1 renamed.
+        printer.label(label(1, "b2", "corridor-follow"), now=0.1)
+        printer.label(label(2, "b1", "wall-follow-right"), now=0.1)
+        printer.label(label(2, "b1", "right-wall"), now=0.2)
+    again = [line for line in out.getvalue().splitlines() if "labeled again" in line]
+    assert again == ["r1 demo-1  labeled again 2 right-wall  t=10.00-20.00 s  [b1]"]
+    labels = [json.loads(x) for x in json_out.getvalue().splitlines()]
+    moved = [(o["index"], o["behavior"], o["name"]) for o in labels if o["type"] == "segment-label"]
+    assert moved == [
+        (1, "b1", "corridor-follow"),
+        (2, "b2", "wall-follow-right"),
+        (1, "b2", "corridor-follow"),
+        (2, "b1", "wall-follow-right"),
+        (2, "b1", "right-wall"),
+    ]

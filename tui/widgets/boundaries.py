@@ -102,6 +102,7 @@ class BoundaryLog(RichLog):
         self.labels: dict[tuple[str, str, int], str] = {}
         self._rows: list[_Row] = []
         self._width = 0
+        self._redraw_due = False  # several labels changed at once: one redraw after them
 
     @property
     def entries(self) -> list[str]:
@@ -189,9 +190,14 @@ class BoundaryLog(RichLog):
                 row.text, changed = self._boundary_line(b), True
             elif s is not None and (s.robot, s.demo) == (robot, demo):
                 row.text, changed = self._summary_line(s), True
-        if changed:
-            self._redraw()
+        if changed and not self._redraw_due:
+            self._redraw_due = True
+            self.call_later(self._redraw_now)
         return changed
+
+    def _redraw_now(self) -> None:
+        self._redraw_due = False
+        self._redraw()
 
     def _boundary_line(self, b: Boundary) -> Text:
         closed = self.labels.get((b.robot, b.demo, b.index))

@@ -84,6 +84,7 @@ class MapView(Widget, can_focus=True):
         self.keyboard = False  # the cursor shows once the arrow keys are used
         self._static: tuple[tuple[int, int, int], Canvas] | None = None
         self._strips: list[Strip] | None = None
+        self._drawn: tuple[object, ...] | None = None  # what the last state put on the map
 
     # --- feeding ------------------------------------------------------------------------
 
@@ -162,8 +163,13 @@ class MapView(Widget, can_focus=True):
         self._static = None
         self._invalidate()
 
-    def watch_state(self) -> None:
-        self._invalidate()
+    def watch_state(self, state: RobotState | None) -> None:
+        # A state arrives 20 times a second, also while the robot stands still: repaint
+        # only when something drawn changed (the console shares its CPU with the stack).
+        drawn = _drawn_of(state)
+        if drawn != self._drawn:
+            self._drawn = drawn
+            self._invalidate()
 
     def watch_cursor(self) -> None:
         self._invalidate()
@@ -296,3 +302,11 @@ class MapView(Widget, can_focus=True):
             )
             return
         self.post_message(WaypointPicked(point))
+
+
+def _drawn_of(state: RobotState | None) -> tuple[object, ...] | None:
+    """What of ``state`` the map draws: the pose, the plan, the waypoints, the held box."""
+    if state is None:
+        return None
+    pose = state.pose
+    return (pose.x, pose.y, pose.theta, state.path, state.waypoints, state.gripper.holding)
