@@ -94,7 +94,7 @@ class SkillsView(ConsoleBase):
         if event.view is None:
             self.refused(f"the skills service did not send its repertoire: {event.reason}")
             return
-        self.push_screen(RepertoireScreen(event.view), self.picked)
+        self.push_screen(RepertoireScreen(event.view, self.picked))
 
     def picked(self, picked: Picked | None) -> None:
         """The teacher renamed a behavior or chose a task to perform in the dialog."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -61,9 +62,14 @@ class RepertoireScreen(ModalScreen[Picked | None]):
 
     BINDINGS: ClassVar[list[BindingType]] = [Binding("escape", "close", "Close")]
 
-    def __init__(self, view: RepertoireView) -> None:
+    def __init__(
+        self, view: RepertoireView, chosen: Callable[[Picked], None] | None = None
+    ) -> None:
         super().__init__()
         self.view = view
+        # Called at once with what the teacher chose, before the dialog closes: the command
+        # is on its way while the console repaints the screen beneath.
+        self.chosen = chosen
         self._renaming: str | None = None
 
     def compose(self) -> ComposeResult:
@@ -104,7 +110,7 @@ class RepertoireScreen(ModalScreen[Picked | None]):
         event.stop()
         value = event.option.id or ""
         if value.startswith("task:"):
-            self.dismiss(Perform(value.removeprefix("task:")))
+            self._pick(Perform(value.removeprefix("task:")))
             return
         current = next((b.name for b in self.view.behaviors if b.behavior == value), "")
         self._renaming = value
@@ -119,9 +125,16 @@ class RepertoireScreen(ModalScreen[Picked | None]):
         event.stop()
         name = event.value.strip()
         if self._renaming is not None and name:
-            self.dismiss(Rename(self._renaming, name))
+            self._pick(Rename(self._renaming, name))
         else:
             self.dismiss(None)
+
+    def _pick(self, picked: Picked) -> None:
+        if self.chosen is not None:
+            self.chosen(picked)
+            self.dismiss(None)
+        else:
+            self.dismiss(picked)
 
     def action_close(self) -> None:
         """Back to the console, nothing sent."""
