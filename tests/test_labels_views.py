@@ -108,8 +108,9 @@ def test_a_boundary_line_names_the_closed_segment_and_the_next_where_it_fits() -
     assert wide == "#3 30.0s approach-red → carry · wall.left"
     narrow = boundary_text(b, "approach-red", "wall-follow-right", width=32).plain
     assert narrow == "#3 30.0s approach-red · wall.left"
-    assert boundary_text(b, "approach-red", None, width=60).plain.startswith(
-        "#3 30.0s approach-red → …"
+    assert (
+        boundary_text(b, "approach-red", None, width=60).plain
+        == "#3 30.0s approach-red · wall.left"
     )
 
 

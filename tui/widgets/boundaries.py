@@ -27,8 +27,8 @@ def boundary_text(
     width: int | None = None,
 ) -> Text:
     """``#2 14.3s wall.left wall.right``, or with labels ``#2 14.3s follow-wall → carry ·
-    wall.left wall.right``. Where ``width`` cells cannot hold ``closed → after``, the
-    next segment's name is left out (its own boundary line, or the summary, shows it)."""
+    wall.left wall.right``. The next segment's name shows once it is labeled, and where
+    ``width`` cells can hold it (its own boundary line, or the summary, shows it anyway)."""
     line = Text(f"#{boundary.index}", style="bold black on yellow1")
     line.append(f" {boundary.t:.1f}s ", style="bold")
     features = " ".join(boundary.features) or "(no feature)"
@@ -36,9 +36,9 @@ def boundary_text(
         line.append(features, style="cyan")
         return _one_line(line)
     line.append(closed or "?", style="bold green")
-    if width is None or line.cell_len + 3 + len(after or "…") <= width:
+    if after is not None and (width is None or line.cell_len + 3 + len(after) <= width):
         line.append(" → ", style="dim")
-        line.append(after or "…", style="green" if after else "dim")
+        line.append(after, style="green")
     line.append(f" · {features}", style="cyan")
     return _one_line(line)
 
