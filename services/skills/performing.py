@@ -179,6 +179,8 @@ class Performer:
                 )
             )
 
+        # Branch `perform` adds drive(..., progress=); until it is on main, main's drive has
+        # none and only the start and the end are published. Drop this check then.
         extra = {"progress": progress} if "progress" in inspect.signature(drive).parameters else {}
         log.info("performing task %s (%d steps) as %s", name, steps, demo_name)
         try:
