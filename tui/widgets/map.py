@@ -68,7 +68,9 @@ class MapView(Widget, can_focus=True):
     ]
 
     world: reactive[WorldMap | None] = reactive(None, always_update=True)
-    state: reactive[RobotState | None] = reactive(None)
+    #: No repaint of its own: a state that changes nothing drawn (20 a second, also idle)
+    #: must not repaint the map; :meth:`watch_state` repaints when something drawn changed.
+    state: reactive[RobotState | None] = reactive(None, repaint=False)
     cursor: reactive[tuple[int, int] | None] = reactive(None)
     waiting: reactive[str] = reactive("Waiting for the robot's map...")
     #: Whether each boundary's number carries the behavior of the segment it closed.
