@@ -26,8 +26,8 @@ def boundary_text(
     width: int | None = None,
 ) -> Text:
     """``#2 14.3s wall.left wall.right``, or with labels ``#2 14.3s follow-wall → carry ·
-    wall.left wall.right``. Where ``width`` cells cannot hold ``closed → after``, the
-    next segment's name is left out (its own boundary line, or the summary, shows it)."""
+    wall.left wall.right``. The next segment's name shows once it is labeled, and where
+    ``width`` cells can hold it (its own boundary line, or the summary, shows it anyway)."""
     line = Text(f"#{boundary.index}", style="bold black on yellow1")
     line.append(f" {boundary.t:.1f}s ", style="bold")
     features = " ".join(boundary.features) or "(no feature)"
@@ -35,9 +35,9 @@ def boundary_text(
         line.append(features, style="cyan")
         return _one_line(line)
     line.append(closed or "?", style="bold green")
-    if width is None or line.cell_len + 3 + len(after or "…") <= width:
+    if after is not None and (width is None or line.cell_len + 3 + len(after) <= width):
         line.append(" → ", style="dim")
-        line.append(after or "…", style="green" if after else "dim")
+        line.append(after, style="green")
     line.append(f" · {features}", style="cyan")
     return _one_line(line)
 
@@ -101,6 +101,7 @@ class BoundaryLog(RichLog):
         self.labels: dict[tuple[str, str, int], str] = {}
         self._rows: list[_Row] = []
         self._width = 0
+        self._redraw_due = False  # several labels changed at once: one redraw after them
 
     @property
     def entries(self) -> list[str]:
@@ -188,9 +189,14 @@ class BoundaryLog(RichLog):
                 row.text, changed = self._boundary_line(b), True
             elif s is not None and (s.robot, s.demo) == (robot, demo):
                 row.text, changed = self._summary_line(s), True
-        if changed:
-            self._redraw()
+        if changed and not self._redraw_due:
+            self._redraw_due = True
+            self.call_later(self._redraw_now)
         return changed
+
+    def _redraw_now(self) -> None:
+        self._redraw_due = False
+        self._redraw()
 
     def _boundary_line(self, b: Boundary) -> Text:
         closed = self.labels.get((b.robot, b.demo, b.index))
