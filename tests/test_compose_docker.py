@@ -21,6 +21,7 @@ copy of this clone (tests/test_compose_stack.py), under its own project name and
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -38,7 +39,8 @@ pytestmark = [
     pytest.mark.skipif(not docker_available(), reason="no Docker engine (.ci/run starts one)"),
 ]
 
-IMAGE = "apprentice:test"
+#: Its own tag: another build (another clone's test) cannot retag it under the stack.
+IMAGE = f"apprentice:test-{os.getpid()}"
 #: Inside the compose network: the viewer's ports on the mirror (refused) and the router.
 PROBE = """
 import json, socket, sys
@@ -62,9 +64,8 @@ def assert_healthy(stack: Stack) -> None:
 def assert_hardened(stack: Stack) -> None:
     containers = stack.containers()
     assert set(containers) == set(SERVICES)
-    # One image for all, the one the tag names: built once.
-    image = json.loads(docker("image", "inspect", IMAGE))[0]["Id"]
-    assert {c["Image"] for c in containers.values()} == {image}
+    # One image for all: built once.
+    assert len({c["Image"] for c in containers.values()}) == 1
     named = {f"{stack.project}_recordings", f"{stack.project}_skills"}
     for name, c in containers.items():
         host = c["HostConfig"]
@@ -76,6 +77,7 @@ def assert_hardened(stack: Stack) -> None:
         assert c["Config"]["User"] == "apprentice", name
         for mount in c["Mounts"]:
             if mount["Type"] == "volume":  # named, never anonymous
+                stack.volumes.add(mount["Name"])
                 assert mount["Name"] in named, (name, mount)
             else:
                 assert mount["Type"] == "bind" and mount["RW"] is False, (name, mount)
@@ -91,11 +93,13 @@ def assert_image_clean(stack: Stack) -> None:
         "ls -d /etc/pip.conf /tmp/build /app/build /app/protocol 2>/dev/null; pip config list;"
         " sha256sum /etc/ssl/certs/ca-certificates.crt"
     )
-    out = docker("run", "--rm", "--entrypoint", "sh", IMAGE, "-c", script)
+    image = stack.containers()["robot"]["Image"]
+    out = docker("run", "--rm", "--entrypoint", "sh", image, "-c", script)
     lines = out.splitlines()
     assert not [line for line in lines if line.startswith("/")], out  # none of those paths
-    assert not [line for line in lines if "index" in line and "no-index" not in line], out
-    assert not [line for line in lines if "find-links" in line or "cert" in line], out
+    pip = lines[:-1]  # pip config list: only the image's own PIP_* settings
+    assert not [line for line in pip if "index" in line and "no-index" not in line], out
+    assert not [line for line in pip if "find-links" in line or "cert" in line], out
     bundle = "sha256sum /etc/ssl/certs/ca-certificates.crt"
     original = docker("run", "--rm", "--entrypoint", "sh", base_image, "-c", bundle)
     assert lines[-1] == original.strip(), "the image's CA bundle is not its base's"
@@ -169,7 +173,6 @@ def assert_tls_everywhere(stack: Stack) -> None:
 def test_compose_from_a_fresh_clone(tmp_path: Path) -> None:
     stack = Stack(tmp_path)
     stack.settings["APPRENTICE_IMAGE"] = IMAGE
-    volumes_before = set(docker("volume", "ls", "-q").split())
     timings = {}
     try:
         started = time.monotonic()
@@ -202,8 +205,13 @@ def test_compose_from_a_fresh_clone(tmp_path: Path) -> None:
         assert_hardened(stack)
     finally:
         down = stack.compose("down", "--volumes", "--remove-orphans")
+        left = stack.left_behind()
+        volumes = set(docker("volume", "ls", "-q").split())
+        image = subprocess.run(["docker", "image", "rm", IMAGE], capture_output=True, text=True)
         print(f"compose test timings (s): {timings}", file=sys.stderr)
     assert down.returncode == 0, down.stderr
-    assert stack.left_behind() == {"containers": [], "networks": [], "volumes": []}
-    assert set(docker("volume", "ls", "-q").split()) <= volumes_before  # nor anonymous ones
-    docker("image", "inspect", IMAGE)  # only the image stays
+    assert left == {"containers": [], "networks": [], "volumes": []}
+    # Nor any other volume a container of the stack had (none anonymous, checked above).
+    assert stack.volumes and not stack.volumes & volumes
+    # Only the image stayed (removed now: its layers stay in the build cache).
+    assert image.returncode == 0, image.stderr

@@ -75,6 +75,8 @@ class Stack:
         self.zenoh_port = free_port()
         self.web_port = free_port()
         self.secrets = security.Credentials(self.root / "deploy" / "secrets")
+        #: Every volume a container of the stack was seen with (tests add them).
+        self.volumes: set[str] = set()
         # What the first compose-up.sh is given; it keeps all of it in .env.
         self.settings = dict(
             COMPOSE_PROJECT_NAME=self.project,
