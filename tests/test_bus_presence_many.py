@@ -25,7 +25,7 @@ from protocol.session import ZenohOptions, open_session
 
 ROOT = Path(__file__).resolve().parents[1]
 TOKENS = 10_000
-WAIT = 60.0  # generous: the machine is shared; nothing here asserts a duration
+WAIT = 120.0  # generous: the machine is shared; nothing here asserts a duration
 
 CHILD = textwrap.dedent(
     """
@@ -60,16 +60,18 @@ def fleet(zenoh_endpoint: str) -> Iterator[zenoh.Session]:
         text=True,
     )
     assert child.stdout is not None and child.stdin is not None
+    session = None
     try:
         assert child.stdout.readline().strip() == "ready"
         session = open_session(ZenohOptions(connect=(zenoh_endpoint,), multicast=False))
-        try:
-            yield session
-        finally:
-            session.close()
+        yield session
     finally:
+        # The child first: closing a session that still sees 10,000 remote tokens can take
+        # longer than Zenoh's close timeout on a loaded machine.
         child.stdin.close()
-        child.wait(30)
+        child.wait(120)
+        if session is not None:
+            session.close()
 
 
 def robot_of_alive(key: str) -> str:

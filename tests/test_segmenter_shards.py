@@ -21,6 +21,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import msgspec
+import pytest
 import zenoh
 from test_segmenter_service_support import (
     WAIT,
@@ -35,8 +36,10 @@ from test_segmenter_service_support import (
 
 from protocol import keys
 from protocol.bus import Presence
+from protocol.errors import ApprenticeError
 from protocol.messages import Boundary, DemoSummary, FeatureFrame
-from services.segmenter.shards import describe, member_of, owner, score, served_by
+from services.launch.up import UpConfig
+from services.segmenter.shards import describe, member_of, owner, score, served_by, shard_argv
 from services.segmenter.synthetic import SyntheticDemo, make_demo
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -202,3 +205,12 @@ def test_a_shard_joining_and_one_killed_mid_demonstration_lose_nothing(
         for p in publishers.values():
             p.close()
         writers.close()
+
+
+def test_up_starts_shards_in_place_of_the_robot_s_segmenter() -> None:
+    argv = ["segmenter", "--method", "robust", "--robot", "r1", "--mode", "client"]
+    assert shard_argv(argv, "r1-2") == [
+        "segmenter", "--method", "robust", "--robot", "*", "--shard", "r1-2", "--mode", "client"
+    ]  # fmt: skip
+    with pytest.raises(ApprenticeError, match="--segmenters must be 1 or more"):
+        UpConfig(segmenters=0)

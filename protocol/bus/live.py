@@ -46,6 +46,8 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
+from collections import Counter
 from collections.abc import Callable, Iterable
 from types import TracebackType
 
@@ -186,32 +188,63 @@ class Presence:
         self.close()
 
 
+#: ``alive_now``: a history burst this quiet is over (when the query is slower), seconds.
+ALIVE_QUIET = 0.5
+
+
 def alive_now(
     session: zenoh.Session, key_expr: str, *, parse: Parse | None = None, timeout: float = 1.0
 ) -> set[str]:
     """The names of the tokens alive on ``key_expr``, asked once (waits up to ``timeout`` s).
 
-    Every reply is drained, so the query is over when this returns; tokens ``parse``
-    refuses are left out, as in :class:`Presence`. Replies go to a callback, not to
-    Zenoh's default channel: that channel holds 256 replies and, full, blocked the
-    ``get`` itself past any timeout (257 tokens hung it). Zenoh's own cost grows faster
-    than linearly with the answer (10,000 tokens take about 1-3 s on a loaded 2-core
-    machine): ask with a timeout that fits the fleet.
+    Tokens ``parse`` refuses are left out, as in :class:`Presence`. Two ways at once: a
+    liveliness query, whose end says the answer is whole (a small answer comes in
+    milliseconds), and a liveliness subscriber with history, which a router answers in one
+    burst: over when the query ends, or when the burst has been quiet for
+    :data:`ALIVE_QUIET` s, or at ``timeout``. Replies go to a callback, not to Zenoh's
+    default channel: that channel holds 256 replies and, full, blocked the ``get`` itself
+    past any timeout (257 tokens hung it). Zenoh's own cost of a query grows with the
+    square of the answer (2,000 tokens through a router: 0.6 s; 10,000: over a minute on
+    a loaded machine), which the history burst does not pay.
     """
     found: set[str] = set()
     lock = threading.Lock()
     done = threading.Event()
+    last = [time.monotonic()]
 
-    def on_reply(reply: zenoh.Reply) -> None:
-        if reply.ok is None:
-            return
-        name = _name(parse, str(reply.ok.key_expr))
+    def add(key: str) -> None:
+        name = _name(parse, key)
         if name is not None:
             with lock:
                 found.add(name)
+                last[0] = time.monotonic()
 
-    session.liveliness().get(key_expr, zenoh.handlers.Callback(on_reply, done.set), timeout=timeout)
-    done.wait(timeout + 1.0)  # Zenoh ends the query at its timeout; never wait past it
+    def on_reply(reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            add(str(reply.ok.key_expr))
+
+    def on_token(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            add(str(sample.key_expr))
+
+    deadline = time.monotonic() + timeout
+    cancel = zenoh.CancellationToken()
+    watch = session.liveliness().declare_subscriber(key_expr, on_token, history=True)
+    try:
+        session.liveliness().get(
+            key_expr,
+            zenoh.handlers.Callback(on_reply, done.set),
+            timeout=timeout,
+            cancellation_token=cancel,
+        )
+        while not done.wait(max(0.0, min(ALIVE_QUIET / 5, deadline - time.monotonic()))):
+            with lock:
+                quiet = bool(found) and time.monotonic() - last[0] >= ALIVE_QUIET
+            if quiet or time.monotonic() >= deadline:
+                break
+    finally:
+        cancel.cancel()
+        watch.undeclare()
     with lock:
         return set(found)
 

@@ -35,6 +35,7 @@ from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
 from services.launch import launcher
 from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
 from services.logs import add_log_level_argument, setup_logging
+from services.segmenter import shards
 from services.segmenter.params import add_param_arguments, params_from_args
 from services.watch import HelpFormatter
 
@@ -76,6 +77,8 @@ class UpConfig:
     log_level: str = "INFO"
     #: Flags for the segmenter (``--method NAME``, parameters): launcher.segmenter_flags.
     segmenter_args: tuple[str, ...] = ()
+    #: Segmenter processes: 1 serves this robot; more are shards sharing the bus's robots.
+    segmenters: int = 1
     #: Authentication and access control: None means on exactly when the bus leaves loopback.
     secure: bool | None = None
     #: Where the credentials live (made on first use); default OUT/secrets.
@@ -100,6 +103,8 @@ class UpConfig:
             )
         if self.max_restarts < 0:
             raise ApprenticeError(f"--max-restarts must be 0 or more, got {self.max_restarts}")
+        if self.segmenters < 1:
+            raise ApprenticeError(f"--segmenters must be 1 or more, got {self.segmenters}")
         if not 0.0 < self.speed <= 1000.0:
             raise ApprenticeError(f"--speed must be in (0, 1000], got {self.speed:g}")
         for flag, port in (("--web-port", self.web_port), ("--grpc-port", self.grpc_port)):
@@ -257,6 +262,16 @@ def _service_command(config: UpConfig, service: str) -> Callable[[int], list[str
     return argv
 
 
+def _shard_command(config: UpConfig, n: int) -> Callable[[int], list[str]]:
+    """The argv factory of shard ``n`` of the segmenter (``--segmenters``)."""
+
+    def argv(start: int) -> list[str]:
+        segmenter = config.service_argv("segmenter", start)
+        return launcher.command(shards.shard_argv(segmenter, f"{config.robot}-{n}"))
+
+    return argv
+
+
 def child_env(config: UpConfig, service: str) -> dict[str, str | None]:
     """A service's environment changes: no inherited bus settings; its identity if secured."""
     # Children take their bus from their flags only; our environment must not add to them.
@@ -316,7 +331,13 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     specs = [
         ChildSpec(name, _service_command(config, name), env=child_env(config, name))
         for name in SERVICES
+        if name != "segmenter" or config.segmenters == 1
     ]
+    if config.segmenters > 1:  # shards (services.segmenter.shards), supervised one by one
+        specs += [
+            ChildSpec(f"segmenter-{n}", _shard_command(config, n), child_env(config, "segmenter"))
+            for n in range(1, config.segmenters + 1)
+        ]
     policy = RestartPolicy(max_restarts=config.max_restarts, grace=config.grace)
     supervisor = Supervisor(specs, policy, output)
     presence, changes = watch_services(session, config.robot)
@@ -425,6 +446,14 @@ def parser() -> argparse.ArgumentParser:
         "endpoints and scouting are up's own (a router, --listen, no multicast)",
     )
     p.add_argument(
+        "--segmenters",
+        type=int,
+        default=1,
+        metavar="N",
+        help="segmenter processes: 1 serves this robot; N > 1 start N shards that share every "
+        "robot on the bus with any other shards (a robot moves within seconds when one dies)",
+    )
+    p.add_argument(
         "--max-restarts",
         type=int,
         default=5,
@@ -530,6 +559,7 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
         ready_timeout=args.ready_timeout,
         log_level=args.log_level,
         segmenter_args=launcher.segmenter_flags(args),
+        segmenters=args.segmenters,
         secure=args.secure,
         credentials=args.credentials,
         tls=args.tls,

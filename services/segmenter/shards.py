@@ -46,7 +46,7 @@ import zenoh
 import zenoh.ext as zext
 
 from protocol import keys
-from protocol.bus import ADV_PUB, Inbox, Presence, alive_now, payload_of
+from protocol.bus import ADV_PUB, Inbox, Presence, payload_of
 from protocol.errors import KeyError_
 from protocol.messages import MAX_PAYLOAD_BYTES
 
@@ -100,20 +100,38 @@ def publishing_robot(key: str) -> str:
     return keys.parse_features_key(head)
 
 
+def shard_argv(argv: list[str], name: str) -> list[str]:
+    """A ``segmenter`` command line for one robot turned into shard ``name``'s (``up``)."""
+    out = list(argv)
+    at = out.index("--robot")
+    out[at + 1 : at + 2] = [keys.ANY_ROBOT, "--shard", name]
+    return out
+
+
 def served_by(session: zenoh.Session, robot: str = "*", timeout: float = 1.0) -> dict[str, str]:
     """robot -> name of the shard that writes its segmentation now (``""``: not a shard).
 
-    Asked once, from the writer tokens and the shard tokens (``apprentice health`` shows it).
+    From the writer tokens and the shard tokens, watched (a liveliness query right after
+    the session opens can be answered at once and empty): waits up to ``timeout`` s for a
+    writer, then briefly for the shard tokens of the writers seen.
     """
 
     def writer(key: str) -> str:
         found, _, zid = keys.parse_writer_key(key)
         return f"{found}/{zid}"
 
-    writers = alive_now(session, keys.writer_key(robot, SERVICE), parse=writer, timeout=timeout)
-    members = alive_now(session, keys.shard_key(SERVICE), parse=member_of, timeout=timeout)
-    names = {m.split("/")[1]: m.split("/")[0] for m in members}
-    return {r: names.get(zid, "") for r, zid in (w.split("/") for w in sorted(writers))}
+    with (
+        Presence(session, keys.writer_key(robot, SERVICE), parse=writer) as writers,
+        Presence(session, keys.shard_key(SERVICE), parse=member_of) as members,
+    ):
+        writers.wait_for(lambda alive: bool(alive), timeout)
+
+        def named(alive: frozenset[str]) -> bool:  # the watch's lock is held: no alive()
+            return {w.split("/")[1] for w in writers.alive()} <= {m.split("/")[1] for m in alive}
+
+        members.wait_for(named, min(timeout, 0.5))
+        names = {m.split("/")[1]: m.split("/")[0] for m in members.alive()}
+        return {r: names.get(z, "") for r, z in (w.split("/") for w in sorted(writers.alive()))}
 
 
 def describe(served: dict[str, str]) -> str:
