@@ -42,17 +42,8 @@ sys.path.insert(0, str(ROOT))
 
 from benchmarks.segmenter_bus import FEATURES, feature_publisher, free_endpoint  # noqa: E402
 from protocol import keys  # noqa: E402
+from protocol import messages as m  # noqa: E402
 from protocol.bus import Presence  # noqa: E402
-from protocol.messages import (  # noqa: E402
-    Boundary,
-    DemoEnded,
-    DemoStarted,
-    DemoSummary,
-    SegmenterParams,
-    SegmentStream,
-    decode,
-    encode,
-)
 from protocol.session import ZenohOptions, open_session  # noqa: E402
 from services.segmenter.core import Segmenter  # noqa: E402
 from services.segmenter.shards import member_of  # noqa: E402
@@ -77,22 +68,22 @@ def _prepare(robots: list[str], seconds: float) -> dict[str, Any]:
     out: dict[str, Any] = {}
     for robot in robots:
         cut = frames[robot][:ticks]
-        core = Segmenter.from_params(demos[robot].specs, SegmenterParams())
+        core = Segmenter.from_params(demos[robot].specs, m.SegmenterParams())
         due: dict[int, list[int]] = {}
         for k, frame in enumerate(cut):
             made = core.push(frame).boundaries
             if made:
                 due[k] = [b.index for b in made]
-        batch = Segmenter.from_params(demos[robot].specs, SegmenterParams()).run(cut)
+        batch = Segmenter.from_params(demos[robot].specs, m.SegmenterParams()).run(cut)
         specs = list(demos[robot].specs)
-        start = DemoStarted(robot=robot, demo=DEMO, t=0.0, rate=10.0, features=specs)
-        end = DemoEnded(robot=robot, demo=DEMO, t=cut[-1].t, frames=ticks, seq=ticks)
+        start = m.DemoStarted(robot=robot, demo=DEMO, t=0.0, rate=10.0, features=specs)
+        end = m.DemoEnded(robot=robot, demo=DEMO, t=cut[-1].t, frames=ticks, seq=ticks)
         out[robot] = {
-            "payloads": [encode(f) for f in cut],
+            "payloads": [m.encode(f) for f in cut],
             "due": due,
             "expected": [b.index for b in batch.boundaries],
-            "start": encode(start),
-            "end": encode(end),
+            "start": m.encode(start),
+            "end": m.encode(end),
         }
     return out
 
@@ -166,15 +157,17 @@ class Arrivals:
     def complete(self, ticks: dict[str, int]) -> int:
         """How many robots' summaries say every frame was segmented, none missed."""
         with self.lock:
-            found = [decode(p, SegmentStream) for _, p in self.raw if b'"demo-summary"' in p[:40]]
-        whole = {m.robot for m in found if isinstance(m, DemoSummary) and m.missed == 0
-                 and m.frames == ticks.get(m.robot)}  # fmt: skip
+            found = [
+                m.decode(p, m.SegmentStream) for _, p in self.raw if b'"demo-summary"' in p[:40]
+            ]
+        whole = {x.robot for x in found if isinstance(x, m.DemoSummary) and x.missed == 0
+                 and x.frames == ticks.get(x.robot)}  # fmt: skip
         return len(whole)
 
-    def boundaries(self) -> list[tuple[float, Boundary]]:
+    def boundaries(self) -> list[tuple[float, m.Boundary]]:
         with self.lock:
-            messages = [(t, decode(p, SegmentStream)) for t, p in self.raw]
-        return [(t, m) for t, m in messages if isinstance(m, Boundary)]
+            messages = [(t, m.decode(p, m.SegmentStream)) for t, p in self.raw]
+        return [(t, x) for t, x in messages if isinstance(x, m.Boundary)]
 
     def close(self) -> None:
         self._sub.undeclare()
@@ -208,7 +201,7 @@ def lag_line(samples: list[float]) -> str:
 
 def writers_of(writers: Presence, shards: Presence) -> dict[str, str]:
     """robot -> name of the shard writing it (``?`` for a writer that is not a shard)."""
-    names = {m.split("/")[1]: m.split("/")[0] for m in shards.alive()}
+    names = {s.split("/")[1]: s.split("/")[0] for s in shards.alive()}
     out: dict[str, str] = {}
     for w in writers.alive():
         robot, zid = w.split("/")
@@ -255,7 +248,7 @@ def _kill_one(
 ) -> dict[str, Any]:
     """SIGKILL shard s0 (``--restart``: and start it again at once); how long until each
     of its robots had a writer again (another session)."""
-    zid = next((m.split("/")[1] for m in tokens.alive() if m.startswith("s0/")), None)
+    zid = next((t.split("/")[1] for t in tokens.alive() if t.startswith("s0/")), None)
     before = _zids(writers)
     dead = zid or next(iter(before.values()))  # the classic segmenter: the only writer
     victims = sorted(r for r, z in before.items() if z == dead)
@@ -348,7 +341,7 @@ def report(
     """Print the run's numbers."""
     sent = {r: {int(i): t for i, t in v.items()} for res in results for r, v in res["sent"].items()}
     expected = {r: v for res in results for r, v in res["expected"].items()}
-    first: dict[tuple[str, int], tuple[float, Boundary]] = {}
+    first: dict[tuple[str, int], tuple[float, m.Boundary]] = {}
     same = True
     for t, b in arrivals.boundaries():
         kept = first.setdefault((b.robot, b.index), (t, b))
