@@ -23,7 +23,7 @@ import zenoh
 from protocol import keys
 from protocol.bus import poll
 from protocol.errors import ApprenticeError, ProtocolError
-from protocol.messages import SegmentLabel, decode
+from protocol.messages import LabelStream, SegmentLabel, decode
 from protocol.session import ZenohOptions, open_session
 from services.demo.runner.script import scenario_places
 from services.demo.runner.teacher import TeacherConfig, run_teacher
@@ -174,10 +174,13 @@ def teach(
 
 
 def _collect(heard: list[SegmentLabel], sample: zenoh.Sample) -> None:
-    try:
-        heard.append(decode(sample.payload.to_bytes(), SegmentLabel))
+    try:  # the labels key also carries renames (BehaviorRenamed), in band
+        message = decode(sample.payload.to_bytes(), LabelStream)
     except ProtocolError as exc:
         log.warning("dropped a malformed label: %s", exc)
+        return
+    if isinstance(message, SegmentLabel):
+        heard.append(message)
 
 
 def _wait_learned(store: Path, before: int, timeout: float) -> str:
