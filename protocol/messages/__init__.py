@@ -10,7 +10,8 @@ naming the field that failed (``$.points[0].x``).
 The messages live in modules by job (``base``: limits, scalar types, geometry;
 ``robot``: what the robot publishes and its map; ``commands``: the teacher's commands
 and their reply; ``segmentation``: features, boundaries, a demonstration's lifecycle, the
-feature log; ``skills``: labels and the repertoire; ``codec``: encode and decode); import
+feature log; ``skills``: labels and the repertoire; ``views``: renames in band and
+performances from the console; ``codec``: encode and decode); import
 them from here, ``from protocol.messages import X``.
 """
 
@@ -62,6 +63,7 @@ from protocol.messages.commands import (
 from protocol.messages.robot import (
     GRASP_OFFSET,
     Bounds,
+    BoxMoved,
     Detection,
     Detections,
     GripperState,
@@ -104,6 +106,15 @@ from protocol.messages.skills import (
     RepertoireView,
     SegmentLabel,
     Signature,
+    TaskInfo,
+)
+from protocol.messages.views import (
+    BehaviorRenamed,
+    LabelStream,
+    PerformAction,
+    PerformanceStatus,
+    PerformCommand,
+    PerformPhase,
 )
 
 __all__ = [
@@ -121,8 +132,10 @@ __all__ = [
     "METHOD_PARAMS",
     "AnyCommand",
     "BehaviorInfo",
+    "BehaviorRenamed",
     "Boundary",
     "Bounds",
+    "BoxMoved",
     "Candidate",
     "CandidateKind",
     "CandidateRef",
@@ -147,6 +160,7 @@ __all__ = [
     "GripperAction",
     "GripperCommand",
     "GripperState",
+    "LabelStream",
     "MapObject",
     "Message",
     "MethodName",
@@ -155,6 +169,10 @@ __all__ = [
     "NonNegative",
     "Obstacle",
     "PauseCommand",
+    "PerformAction",
+    "PerformCommand",
+    "PerformPhase",
+    "PerformanceStatus",
     "Point",
     "Pose2D",
     "PutCommand",
@@ -170,6 +188,7 @@ __all__ = [
     "Signature",
     "StopCommand",
     "TakeCommand",
+    "TaskInfo",
     "TaskKind",
     "TaskPhase",
     "TaskStatus",

@@ -64,10 +64,21 @@ class BehaviorInfo(Struct, frozen=True):
     centre: Signature = {}
 
 
+class TaskInfo(Struct, frozen=True):
+    """A saved task model the skills service can perform: its name, world and steps."""
+
+    name: Name
+    world: Name
+    steps: Count
+    behaviors: Annotated[list[Name], Meta(max_length=MAX_LIST)] = []
+
+
 class RepertoireView(Message, tag="repertoire"):
-    """The skills service's repertoire, as the ``repertoire_key`` queryable answers it."""
+    """The skills service's repertoire, as the ``repertoire_key`` queryable answers it
+    (``tasks``: the saved task models it can perform, issue 19)."""
 
     robot: Name
     demos: Count
     behaviors: Annotated[list[BehaviorInfo], Meta(max_length=MAX_LIST)] = []
     path: Text = ""
+    tasks: Annotated[list[TaskInfo], Meta(max_length=MAX_LIST)] = []

@@ -1,4 +1,4 @@
-"""``apprentice up``: robot, features, segmenter and mirror on this machine, supervised.
+"""``apprentice up``: robot, features, segmenter, mirror and skills on this machine, supervised.
 
 ``up`` hosts the bus: its own Zenoh session is a router listening on ``--listen``, and
 every service is a child process (``python -m services.cli <service>``) connecting to it
@@ -32,9 +32,11 @@ from protocol import cli_flags, keys, security
 from protocol.bus import Presence, service_name
 from protocol.errors import ApprenticeError
 from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
+from services.features import recovery
 from services.launch import launcher
 from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
 from services.logs import add_log_level_argument, setup_logging
+from services.segmenter import shards
 from services.segmenter.params import add_param_arguments, params_from_args
 from services.watch import HelpFormatter
 
@@ -76,6 +78,8 @@ class UpConfig:
     log_level: str = "INFO"
     #: Flags for the segmenter (``--method NAME``, parameters): launcher.segmenter_flags.
     segmenter_args: tuple[str, ...] = ()
+    #: Segmenter processes: 1 serves this robot; more are shards sharing the bus's robots.
+    segmenters: int = 1
     #: Authentication and access control: None means on exactly when the bus leaves loopback.
     secure: bool | None = None
     #: Where the credentials live (made on first use); default OUT/secrets.
@@ -84,6 +88,8 @@ class UpConfig:
     tls: Path | None = None
     #: Where the viewer binds; default the --listen host on a loopback bus, else 127.0.0.1.
     viewer_bind: str | None = None
+    #: Whether to run the skills service (behavior labels; its store is OUT/skills).
+    skills: bool = True
 
     def __post_init__(self) -> None:
         keys.validate_robot(self.robot)
@@ -100,6 +106,8 @@ class UpConfig:
             )
         if self.max_restarts < 0:
             raise ApprenticeError(f"--max-restarts must be 0 or more, got {self.max_restarts}")
+        if self.segmenters < 1:
+            raise ApprenticeError(f"--segmenters must be 1 or more, got {self.segmenters}")
         if not 0.0 < self.speed <= 1000.0:
             raise ApprenticeError(f"--speed must be in (0, 1000], got {self.speed:g}")
         for flag, port in (("--web-port", self.web_port), ("--grpc-port", self.grpc_port)):
@@ -190,7 +198,14 @@ class UpConfig:
             else None,
             segmenter_args=self.segmenter_args,
             log_level=self.log_level,
+            skills=self.skills,
+            skills_store=self.out / "skills",
         )
+
+    @property
+    def services(self) -> tuple[str, ...]:
+        """The services this ``up`` runs, in start order."""
+        return self.launch().services
 
     def service_argv(self, service: str, start: int) -> list[str]:
         """``apprentice <service> ...`` arguments of the ``start``-th start of ``service``."""
@@ -233,7 +248,7 @@ def banner(config: UpConfig, viewer_url: str | None) -> str:
     join = f"--robot {config.robot} --connect {config.connect} --no-multicast"
     secured = ", authenticated" if config.secured else ""
     lines = [
-        f"apprentice up: ready: {', '.join(SERVICES)} of robot {config.robot} are alive "
+        f"apprentice up: ready: {', '.join(config.services)} of robot {config.robot} are alive "
         f"(world {config.world}, bus {config.endpoint}{secured})",
         f"  console:  {config.join_env('console')}apprentice console {join}",
         f"  watch:    {config.join_env('watcher')}apprentice watch {join}",
@@ -242,7 +257,8 @@ def banner(config: UpConfig, viewer_url: str | None) -> str:
         lines.append(f"  viewer:   {viewer_url or config.viewer_url}")
     lines += [
         f"  logs:     {config.out / 'logs'} (feature logs), "
-        f"{config.out / 'recordings'} (Rerun recordings)",
+        f"{config.out / 'recordings'} (Rerun recordings)"
+        + (f", {config.out / 'skills'} (behaviors)" if config.skills else ""),
         "Ctrl-C stops everything.",
     ]
     return "\n".join(lines)
@@ -253,6 +269,16 @@ def _service_command(config: UpConfig, service: str) -> Callable[[int], list[str
 
     def argv(start: int) -> list[str]:
         return launcher.command(config.service_argv(service, start))
+
+    return argv
+
+
+def _shard_command(config: UpConfig, n: int) -> Callable[[int], list[str]]:
+    """The argv factory of shard ``n`` of the segmenter (``--segmenters``)."""
+
+    def argv(start: int) -> list[str]:
+        segmenter = config.service_argv("segmenter", start)
+        return launcher.command(shards.shard_argv(segmenter, f"{config.robot}-{n}"))
 
     return argv
 
@@ -312,11 +338,19 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     """Supervise the services until ``stop`` is set; 1 when a service exhausted its restarts."""
     (config.out / "logs").mkdir(parents=True, exist_ok=True)
     (config.out / "recordings").mkdir(parents=True, exist_ok=True)
+    services = config.services
+    recovery.report_open_logs(config.out / "logs", config.robot)  # closed by features
     output = _Output()
     specs = [
         ChildSpec(name, _service_command(config, name), env=child_env(config, name))
-        for name in SERVICES
+        for name in services
+        if name != "segmenter" or config.segmenters == 1
     ]
+    if config.segmenters > 1:  # shards (services.segmenter.shards), supervised one by one
+        specs += [
+            ChildSpec(f"segmenter-{n}", _shard_command(config, n), child_env(config, "segmenter"))
+            for n in range(1, config.segmenters + 1)
+        ]
     policy = RestartPolicy(max_restarts=config.max_restarts, grace=config.grace)
     supervisor = Supervisor(specs, policy, output)
     presence, changes = watch_services(session, config.robot)
@@ -324,13 +358,13 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
         "Zenoh router listening on %s (%s); starting %s",
         config.endpoint,
         "authenticated, access-controlled" if config.secured else "open: loopback only",
-        ", ".join(SERVICES),
+        ", ".join(services),
     )
     supervisor.start()
     try:
         _watch(config, supervisor, presence, changes, output, stop)
     finally:
-        log.info("stopping %s", ", ".join(SERVICES))
+        log.info("stopping %s", ", ".join(services))
         supervisor.stop()
         presence.close()
     if supervisor.failed:
@@ -349,6 +383,7 @@ def _watch(
     stop: threading.Event,
 ) -> None:
     """The supervision loop: restarts, readiness, presence changes, until stop or failure."""
+    services = config.services
     ready = False
     complete = False
     started = time.monotonic()
@@ -357,9 +392,9 @@ def _watch(
         supervisor.poll()
         while not changes.empty():
             service, alive = changes.get()
-            if service in SERVICES and ready:
+            if service in services and ready:
                 log.info("%s of %s is %s", service, config.robot, "alive" if alive else "gone")
-        missing = presence.missing(SERVICES)
+        missing = presence.missing(services)
         if not missing and not complete:
             if not ready:
                 print(banner(config, output.viewer_url), flush=True)
@@ -386,8 +421,8 @@ def parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(
         prog="apprentice up",
-        description="Start the robot, feature, segmenter and mirror services on this machine "
-        "as supervised child processes on one local Zenoh bus: print where to connect "
+        description="Start the robot, feature, segmenter, mirror and skills services on this "
+        "machine as supervised child processes on one local Zenoh bus: print where to connect "
         "(console, watch, the Rerun web viewer), restart a service that dies, stop them all "
         "on Ctrl-C or SIGTERM.",
         formatter_class=HelpFormatter,
@@ -425,6 +460,14 @@ def parser() -> argparse.ArgumentParser:
         "endpoints and scouting are up's own (a router, --listen, no multicast)",
     )
     p.add_argument(
+        "--segmenters",
+        type=int,
+        default=1,
+        metavar="N",
+        help="segmenter processes: 1 serves this robot; N > 1 start N shards that share every "
+        "robot on the bus with any other shards (a robot moves within seconds when one dies)",
+    )
+    p.add_argument(
         "--max-restarts",
         type=int,
         default=5,
@@ -448,6 +491,11 @@ def parser() -> argparse.ArgumentParser:
         help="where feature logs (DIR/logs) and Rerun recordings (DIR/recordings) go",
     )
     p.add_argument("--no-viewer", action="store_true", help="do not serve the Rerun web viewer")
+    p.add_argument(
+        "--no-skills",
+        action="store_true",
+        help="do not run the skills service (behavior labels, the repertoire in OUT/skills)",
+    )
     p.add_argument("--web-port", type=int, default=9090, metavar="P", help="web viewer port")
     p.add_argument("--grpc-port", type=int, default=9876, metavar="P", help="viewer gRPC port")
     p.add_argument(
@@ -530,10 +578,12 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
         ready_timeout=args.ready_timeout,
         log_level=args.log_level,
         segmenter_args=launcher.segmenter_flags(args),
+        segmenters=args.segmenters,
         secure=args.secure,
         credentials=args.credentials,
         tls=args.tls,
         viewer_bind=args.viewer_bind,
+        skills=not args.no_skills,
     )
 
 
