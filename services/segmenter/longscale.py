@@ -125,18 +125,16 @@ class LongShifts:
         sigmas = spreads[:, 1]
         spreads = spreads[:, 0]
         here = np.abs(self._e[r0 : r0 + n])
+        peak = (here >= self._min_change) & (here >= self._significance * spreads)
+        if not peak.any():
+            return  # the usual block: nothing big enough, whatever the neighbours
         before = (
             np.abs(self._e[r0 - 1 : r0 + n - 1])
             if r0 > 0
             else np.vstack([np.zeros((1, self._n)), np.abs(self._e[: n - 1])])
         )
         after = np.abs(self._e[r0 + 1 : r0 + n + 1])
-        peak = (
-            (here >= before)
-            & (here > after)
-            & (here >= self._min_change)
-            & (here >= self._significance * spreads)
-        )
+        peak &= (here >= before) & (here > after)
         if not peak.any():
             return
         rows, features = np.nonzero(peak)
