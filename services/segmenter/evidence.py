@@ -196,12 +196,13 @@ class EvidenceFuser(LongLane):
         """Decide every cluster that is certain (the contract of ``fusion.Fuser.decide``),
         then every long-scale shift."""
         self._decide_clusters(known_until, valid_until, out)
-        if self._filled and (valid_until == float("inf") or self.due <= valid_until):
+        if self._filled:  # (at every decision: the next split then falls due with the detector)
             final = len(self._filled[0])
             if valid_until != float("inf"):
                 final -= longest_dropout_of(self._window)
             self._long.scan(self._filled, final)
         self._decide_long(valid_until, out)
+        self._refresh_due()
 
     def _decide_clusters(
         self, known_until: float, valid_until: float, out: list[BoundaryPoint]

@@ -159,6 +159,7 @@ class LongLane(Levels):
     _long: LongShifts
     #: Seconds of the long scale's side; a long-scale boundary's extra latency.
     long_span = 0.0
+    _live_due = float("inf")
     #: Seconds by which filled values lag the newest frame (a dropout may still be bridged).
     settle = 0.0
     _n_features: int
@@ -177,8 +178,7 @@ class LongLane(Levels):
         """When :meth:`decide` must run for the long scale: when the stretches of its
         earliest shift found, or of its next split to judge, are all in."""
         horizon = self._tolerance + self.long_span + self.settle
-        found = self._long.found
-        due = self._times[found[0][1]] + horizon if found else float("inf")
+        due = self._live_due
         split = self._long.next_split
         if split < len(self._times):
             due = min(due, self._times[split] + horizon)
@@ -200,14 +200,32 @@ class LongLane(Levels):
         while short[0] < t - 2.0 * self._tolerance - self.long_span - self.settle:
             short.popleft()
 
+    def _seen_short(self, t: float) -> bool:
+        """Whether the line fits gave a candidate within the tolerance of ``t`` (once
+        true, it stays true)."""
+        tolerance = self._tolerance
+        return any(abs(c.t - t) <= tolerance for c in self.pending) or any(
+            abs(u - t) <= tolerance for u in self._short
+        )
+
+    def _refresh_due(self) -> None:
+        """The decision time of the earliest shift found that the line fits did not
+        already see (the others are dropped when due, but need no decision of their own)."""
+        horizon = self._tolerance + self.long_span + self.settle
+        self._live_due = next(
+            (
+                self._times[split] + horizon
+                for _, split, _, _ in self._long.found
+                if not self._seen_short(self._times[split])
+            ),
+            float("inf"),
+        )
+
     def _long_ok(self, f: int, t: float, signed: float, sigma: float) -> bool:
         """Whether feature number ``f``'s long-scale shift at ``t`` is a boundary."""
         name = self._names_by_index[f]
         span, end = self.long_span, t + self._tolerance
-        tolerance = self._tolerance
-        if any(abs(c.t - t) <= tolerance for c in self.pending) or any(
-            abs(u - t) <= tolerance for u in self._short
-        ):
+        if self._seen_short(t):
             return False  # the line fits saw something here: the clusters judge it
         validity = self._validity
         if not (
