@@ -15,6 +15,8 @@ fetch the cache once more, so they still print, in order.
 
 The skills service's ``labels_key`` is watched the same way: each segment's behavior
 label prints after the boundary that closed it, a rename as one line (:mod:`services.watch_print`).
+A box the robot pushed by contact (``box_moved_key``, live only: it has no history) prints
+one ``box-moved`` line.
 """
 
 from __future__ import annotations
@@ -42,6 +44,7 @@ from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     BehaviorRenamed,
     Boundary,
+    BoxMoved,
     DemoEvent,
     DemoSummary,
     LabelStream,
@@ -63,12 +66,21 @@ from services.watch_print import (
     HISTORY_QUIET,
     Printer,
     event_time,
+    format_box_moved,
     format_event,
     format_label,
     format_rename,
 )
 
-__all__ = ["WatchConfig", "event_id", "format_event", "format_label", "format_rename", "run"]
+__all__ = [
+    "WatchConfig",
+    "event_id",
+    "format_box_moved",
+    "format_event",
+    "format_label",
+    "format_rename",
+    "run",
+]
 
 #: The printer's old name (tests and the fuzz suite build it directly).
 _Printer = Printer
@@ -152,6 +164,7 @@ def run(
             )
             subscribers.append(subscriber)
             listeners.append(subscriber.sample_miss_listener(missed(key)))
+        subscribers.append(session.declare_subscriber(keys.box_moved_key(config.robot), received))
         log.info("watching boundaries, demonstration events and labels of %s", config.robot)
         return _print_loop(
             inbox, partial(cached_boundaries, session), config, stop, deadline, out, err
@@ -221,7 +234,9 @@ def _print_loop(
             )
             continue
         event = _decode(key, payload, err)
-        if isinstance(event, SegmentLabel | BehaviorRenamed):
+        if isinstance(event, BoxMoved):
+            printer.box_moved(event)
+        elif isinstance(event, SegmentLabel | BehaviorRenamed):
             printer.label(event, time.monotonic())  # held until its boundary is out
         elif event is not None and history is not None:
             history.append(event)
@@ -236,8 +251,14 @@ def _print_loop(
 _WARNINGS = Throttle(log)
 
 
-def _decode(key: str, payload: bytes, err: TextIO) -> Event | SegmentLabel | BehaviorRenamed | None:
+def _decode(
+    key: str, payload: bytes, err: TextIO
+) -> Event | SegmentLabel | BehaviorRenamed | BoxMoved | None:
     try:
+        if key.endswith("/box-moved"):
+            keys.parse_box_moved_key(key)
+            moved: BoxMoved = decode(payload, BoxMoved)
+            return moved
         if key.endswith("/labels"):
             keys.parse_labels_key(key)
             label: SegmentLabel | BehaviorRenamed = decode(payload, LabelStream)
@@ -266,7 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog="apprentice watch",
         description="Print behavior boundaries and demonstration events (started, ended, "
         "summary with segments) as they arrive, each segment's behavior label after its "
-        "boundary and each rename, one readable line each or JSON lines. "
+        "boundary, each rename and each box the robot pushed by contact, one readable line "
+        "each or JSON lines. "
         "Joining late prints the current demonstration's history first; duplicates are "
         "dropped; missed samples are reported on stderr.",
         formatter_class=HelpFormatter,

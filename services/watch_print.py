@@ -2,7 +2,8 @@
 
 :class:`Printer` takes the decoded events of the boundaries and demo keys, and the
 messages of the labels key, and prints each once in the order a reader needs: a
-segment's behavior label after the boundary that closed it, a rename as one line.
+segment's behavior label after the boundary that closed it, a rename as one line, a box
+the robot pushed by contact as one line.
 """
 
 from __future__ import annotations
@@ -12,11 +13,13 @@ import sys
 from collections.abc import Callable
 from typing import Any, Protocol, TextIO
 
+from protocol.boxes import box_name
 from protocol.events import MEMORY, Event, EventId, EventLedger, conflict_text, event_id
 from protocol.labelbook import LabelBook, LabelId, Shown, label_id
 from protocol.messages import (
     BehaviorRenamed,
     Boundary,
+    BoxMoved,
     DemoEnded,
     DemoStarted,
     DemoSummary,
@@ -81,6 +84,18 @@ def format_rename(renamed: BehaviorRenamed) -> str:
     """``r1  behavior b3 renamed approach-red -> carry-red``."""
     was = f"{renamed.old} -> " if renamed.old else ""
     return f"{renamed.robot}  behavior {renamed.behavior} renamed {was}{renamed.name}"
+
+
+def format_box_moved(moved: BoxMoved) -> str:
+    """``r1  box-moved object.red.1 pushed 0.42 m by contact (not held), from (2.00, 2.40)
+    to (1.58, 2.41)  t=12.30 s``: a box the robot does not hold moved by contact (the
+    robot's own line, or one made of the fields when it sent none)."""
+    start, end = moved.start, moved.end
+    text = moved.message or (
+        f"{box_name(moved.object_id)} pushed {moved.distance:.2f} m by contact (not held), "
+        f"from ({start.x:.2f}, {start.y:.2f}) to ({end.x:.2f}, {end.y:.2f})"
+    )
+    return f"{moved.robot}  box-moved {text}  t={moved.t:.2f} s"
 
 
 #: The history burst is over once no event came for HISTORY_QUIET s (or after HISTORY_MAX).
@@ -191,6 +206,10 @@ class Printer:
                 if key not in self._printed:
                     self._printed[key] = (shown.label.behavior, shown.name)
                     self._write(shown.label, format_label(shown))
+
+    def box_moved(self, moved: BoxMoved) -> None:
+        """Print a box the robot pushed (one message per push: nothing to deduplicate)."""
+        self._write(moved, format_box_moved(moved))
 
     def _conflict(self, key: EventId, first: bytes, other: bytes) -> None:
         self.conflicts.append(key)

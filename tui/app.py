@@ -8,6 +8,7 @@ are :mod:`tui.skills_view`'s; this module wires the screen to the bus.
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 import zenoh
@@ -18,13 +19,15 @@ from textual.containers import Horizontal, Vertical
 from textual.widgets import Footer
 from textual.worker import get_current_worker
 
-from protocol.messages import DemoEnded, DemoStarted, DemoSummary
+from protocol.boxes import box_name
+from protocol.messages import DemoEnded, DemoStarted, DemoSummary, RobotState
 from tui.actions import TeacherActions
 from tui.base import TASK_PHASES, ConsoleBase
 from tui.config import ConsoleConfig
 from tui.hints import start_hint
 from tui.messages import (
     BoundaryReceived,
+    BoxMovedReceived,
     BusProblem,
     DemoEventReceived,
     MapReceived,
@@ -50,6 +53,9 @@ ROBOT_GRACE = 1.5
 
 #: Unanswered map requests between two notices that the console is still asking.
 MAP_PATIENCE = 5
+
+#: Metres (and radians) between two states (20 Hz) under which the robot stands still.
+STILL = 2e-4
 
 #: Services whose going away the teacher is told about (the robot has its own notices).
 WATCHED = {"features", "segmenter", "skills"}
@@ -151,6 +157,9 @@ class ApprenticeConsole(TeacherActions, SkillsView):
             self.part(GripperPanel).gripper = state.gripper
             if previous is not None and previous.gripper.holding != state.gripper.holding:
                 self.fetch_map()  # a box was picked or placed: the map has it somewhere else
+            elif self.push_going and previous is not None and _still(previous, state):
+                self.push_going = False
+                self.fetch_map()  # the push is over: the map has the box where it stopped
             if state.task != (previous.task if previous is not None else None):
                 self.part(GripperPanel).job = state.task
                 if previous is not None and state.task is not None:
@@ -261,6 +270,22 @@ class ApprenticeConsole(TeacherActions, SkillsView):
         if first:
             self.say(f"map of '{event.world.world}' loaded: click it to send the robot there")
 
+    def on_box_moved_received(self, event: BoxMovedReceived) -> None:
+        """The robot pushed a box it does not hold: say so, log it, and fetch the map
+        again (the robot's map has the box where it is now)."""
+        moved = event.moved
+        if moved.robot != self.config.robot:
+            return
+        name = box_name(moved.object_id)
+        line = f"⚠ {name} pushed {moved.distance:.2f} m by contact (not held)"
+        self.part(BoundaryLog).add_note(line, "yellow1")
+        # Background news: a fresh presence notice stays in front of it (MessageLine).
+        self.say(moved.message or line.removeprefix("⚠ "), "warning")
+        self.fetch_map()
+        # The robot may still be creeping on with the box (a push is reported once it is
+        # moved far enough): where it comes to rest is asked for once the robot is still.
+        self.push_going = True
+
     # --- features, demonstrations, boundaries ------------------------------------------------
 
     def on_specs_received(self, event: SpecsReceived) -> None:
@@ -314,6 +339,13 @@ class ApprenticeConsole(TeacherActions, SkillsView):
     def on_bus_problem(self, event: BusProblem) -> None:
         """Something on the bus went wrong; the console keeps working."""
         self.say(event.text, "warning")
+
+
+def _still(previous: RobotState, state: RobotState) -> bool:
+    """Whether the robot did not move between two states (so it pushes nothing now)."""
+    a, b = previous.pose, state.pose
+    turned = abs(math.remainder(b.theta - a.theta, math.tau))
+    return math.hypot(b.x - a.x, b.y - a.y) < STILL and turned < STILL
 
 
 def create_app(config: ConsoleConfig, session: zenoh.Session) -> ApprenticeConsole:

@@ -68,6 +68,7 @@ class ConsoleBase(App[None]):
         self.map_demo: str | None = None  # the demonstration the map draws
         self.performance: PerformanceStatus | None = None  # the last one heard
         self.segment_under_way: dict[str, int] = {}  # demo -> last boundary's index + 1
+        self.push_going = False  # a box was reported pushed: fetch the map once still
 
     def logged(self, event: Event) -> bool:
         """Log ``event`` once; True when it is new. One that contradicts an event logged

@@ -28,6 +28,7 @@ from protocol.bus import Presence, Throttle, service_name
 from protocol.errors import ProtocolError
 from protocol.messages import (
     Boundary,
+    BoxMoved,
     CommandReply,
     DemoEvent,
     DemoSummary,
@@ -46,6 +47,7 @@ from protocol.messages import (
 from protocol.session import request
 from tui.messages import (
     BoundaryReceived,
+    BoxMovedReceived,
     BusProblem,
     CommandAnswered,
     DemoEventReceived,
@@ -120,6 +122,8 @@ class ConsoleBus:
         )
         self._declared.append(s.declare_subscriber(keys.state_key(robot), self._on_state))
         self._declared.append(s.declare_subscriber(keys.features_key(robot), self._on_frame))
+        # Published once per push (no history): heard live or not at all, like the state.
+        self._declared.append(s.declare_subscriber(keys.box_moved_key(robot), self._on_box_moved))
         for key, callback in (
             (keys.feature_specs_key(robot), self._on_specs),
             (keys.boundaries_key(robot), self._on_boundary),
@@ -318,6 +322,11 @@ class ConsoleBus:
         status = self._decode(sample, PerformanceStatus)
         if status is not None:
             self.post(PerformanceReceived(status))
+
+    def _on_box_moved(self, sample: zenoh.Sample) -> None:
+        moved = self._decode(sample, BoxMoved)
+        if moved is not None:
+            self.post(BoxMovedReceived(moved))
 
     def _miss_reporter(self, key: str) -> Callable[[Any], None]:
         def report(miss: Any) -> None:

@@ -14,6 +14,7 @@ from textual.message import Message
 from protocol.messages import (
     BehaviorRenamed,
     Boundary,
+    BoxMoved,
     CommandReply,
     DemoEnded,
     DemoStarted,
@@ -67,6 +68,14 @@ class DemoEventReceived(Message):
     def __init__(self, event: DemoStarted | DemoEnded | DemoSummary) -> None:
         super().__init__()
         self.event = event
+
+
+class BoxMovedReceived(Message):
+    """The robot pushed or dragged a box it does not hold (it is somewhere else now)."""
+
+    def __init__(self, moved: BoxMoved) -> None:
+        super().__init__()
+        self.moved = moved
 
 
 class MapReceived(Message):
