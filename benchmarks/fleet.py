@@ -3,19 +3,17 @@
 Run: ``python benchmarks/fleet.py --robots 300 --shards 2 [--seconds 60] [--kill]``.
 Every process is separate, on loopback TCP, multicast off: this one listens (the bus)
 and collects boundaries; ``--generators`` processes publish ``--robots`` x 4 features at
-10 Hz (advanced publishers configured like the feature service's, each robot's frames
-spread over the tick, as independent robots are), one demonstration per robot from its
-``DemoStarted`` to its ``DemoEnded``; ``--shards`` processes run ``apprentice segmenter
+10 Hz (advanced publishers like the feature service's, each robot's frames spread over
+the tick), one demonstration per robot; ``--shards`` processes run ``apprentice segmenter
 --robot '*' --shard sN`` (``--shards 0``: one classic ``*`` segmenter, today's path).
 
-Reported: the generators' rate (frames/s and how late their worst tick was), CPU and
-RSS of every shard over the run (psutil), boundary lag (the ``put`` of the frame that
-makes a boundary certain, found beforehand by streaming the same frames through the
-core, to the boundary's arrival here; the clock is the machine's monotonic clock, shared
-by its processes), and whether every robot's boundaries equal the core's (a boundary sent
-twice by a new owner counts once, and must be the same). With ``--kill``, shard 0 is
-killed (SIGKILL) halfway: reported, how long until each of its robots had a writer again;
-lag is then split between the robots that moved and the others.
+Reported: the generators' rate (frames/s, their worst tick's lateness), CPU and RSS of
+every shard (psutil), boundary lag (the ``put`` of the frame that makes a boundary
+certain, found by streaming the same frames through the core, to its arrival here; the
+machine's monotonic clock, shared by its processes), whether every robot's boundaries
+equal the core's (a boundary sent again by a new owner counts once and must be the same)
+and every summary is complete. ``--kill``: shard 0 is SIGKILLed halfway; reported, how
+long until each of its robots had a writer again, and their lag apart.
 """
 
 from __future__ import annotations
@@ -50,10 +48,6 @@ from services.segmenter.shards import member_of  # noqa: E402
 from services.segmenter.synthetic import make_demo  # noqa: E402
 
 DEMO = "demo-1"
-
-
-def robot_ids(count: int) -> list[str]:
-    return [f"f{n:05d}" for n in range(count)]
 
 
 # --- generator processes ---------------------------------------------------------------------
@@ -271,7 +265,7 @@ def bench(args: argparse.Namespace) -> None:
     """One run: generators, shards, collection, the numbers."""
     endpoint = args.endpoint = free_endpoint()
     session = open_session(ZenohOptions(listen=(endpoint,), multicast=False))
-    robots = robot_ids(args.robots)
+    robots = [f"f{n:05d}" for n in range(args.robots)]
     print(
         f"cpu count {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}; {args.robots} "
         f"robots x {len(FEATURES)} features at 10 Hz, {args.shards} shard(s), {args.seconds:.0f} s"

@@ -197,15 +197,13 @@ def alive_now(
 ) -> set[str]:
     """The names of the tokens alive on ``key_expr``, asked once (waits up to ``timeout`` s).
 
-    Tokens ``parse`` refuses are left out, as in :class:`Presence`. Two ways at once: a
-    liveliness query, whose end says the answer is whole (a small answer comes in
-    milliseconds), and a liveliness subscriber with history, which a router answers in one
-    burst: over when the query ends, or when the burst has been quiet for
-    :data:`ALIVE_QUIET` s, or at ``timeout``. Replies go to a callback, not to Zenoh's
-    default channel: that channel holds 256 replies and, full, blocked the ``get`` itself
-    past any timeout (257 tokens hung it). Zenoh's own cost of a query grows with the
-    square of the answer (2,000 tokens through a router: 0.6 s; 10,000: over a minute on
-    a loaded machine), which the history burst does not pay.
+    Tokens ``parse`` refuses are left out, as in :class:`Presence`. Asked two ways at once:
+    a liveliness query, whose end says the answer is whole, and a liveliness subscriber
+    with history (a router answers in one burst): over when the query ends, when the burst
+    has been quiet for :data:`ALIVE_QUIET` s, or at ``timeout``. Replies go to a callback:
+    Zenoh's default channel holds 256 and, full, blocked the ``get`` past any timeout. A
+    query's cost grows with the square of the answer (10,000 tokens through a router:
+    over a minute on a loaded machine); the history burst does not pay it.
     """
     found: set[str] = set()
     lock = threading.Lock()
@@ -231,12 +229,8 @@ def alive_now(
     cancel = zenoh.CancellationToken()
     watch = session.liveliness().declare_subscriber(key_expr, on_token, history=True)
     try:
-        session.liveliness().get(
-            key_expr,
-            zenoh.handlers.Callback(on_reply, done.set),
-            timeout=timeout,
-            cancellation_token=cancel,
-        )
+        handler = zenoh.handlers.Callback(on_reply, done.set)
+        session.liveliness().get(key_expr, handler, timeout=timeout, cancellation_token=cancel)
         while not done.wait(max(0.0, min(ALIVE_QUIET / 5, deadline - time.monotonic()))):
             with lock:
                 quiet = bool(found) and time.monotonic() - last[0] >= ALIVE_QUIET
