@@ -103,6 +103,16 @@ def parse_detections_key(key: str) -> str:
     return _parse(key, "detections")
 
 
+def box_moved_key(robot: str) -> str:
+    """A box the robot does not hold moved by contact (:class:`BoxMoved`, robot service)."""
+    return _build(robot, "box-moved")
+
+
+def parse_box_moved_key(key: str) -> str:
+    """Robot id of a :func:`box_moved_key`."""
+    return _parse(key, "box-moved")
+
+
 def map_key(robot: str) -> str:
     """Queryable answering the world map (walls, obstacles, objects, bounds)."""
     return _build(robot, "map")
@@ -247,7 +257,7 @@ def robot_of(key: str) -> str:
 # ("skills" is in :data:`SERVICES` above).
 
 #: Commands the skills service serves, each a queryable under ``<robot>/skills/cmd/<name>``.
-SKILLS_COMMANDS = ("rename",)
+SKILLS_COMMANDS = ("rename", "perform")
 
 
 def labels_key(robot: str) -> str:
@@ -298,6 +308,16 @@ def velocity_cmd_key(robot: str) -> str:
 def parse_velocity_cmd_key(key: str) -> str:
     """Robot id of a :func:`velocity_cmd_key`."""
     return _parse(key, "cmd", "velocity")
+
+
+def performance_key(robot: str) -> str:
+    """Progress of a performance the skills service runs (:class:`PerformanceStatus`)."""
+    return _build(robot, "performance")
+
+
+def parse_performance_key(key: str) -> str:
+    """Robot id of a :func:`performance_key`."""
+    return _parse(key, "performance")
 
 
 # --- shards (issue 25): segmenters sharing the robots of one bus ----------------------------

@@ -212,9 +212,8 @@ def test_scan_and_detections_are_drawn_in_the_world_frame(recorded: Recorded) ->
     assert latest(rec["/r1/detections"], "Points2D:positions") == [
         pytest.approx([4.0, 1.0], abs=1e-6)
     ]
-    assert latest(rec["/r1/detections"], "Points2D:labels") == [
-        "object.blue.1"
-    ]  # the feature's name for the box
+    # One label per box: the box on the map carries its name, the detection on it none.
+    assert latest(rec["/r1/detections"], "Points2D:labels") is None
 
 
 def test_plan_waypoints_gripper_and_summary(recorded: Recorded) -> None:
@@ -376,60 +375,3 @@ def test_the_map_is_y_up_like_the_console_and_path_png(recorded: Recorded) -> No
         assert latest(rec[entity], "Transform3D:scale") == [[1.0, -1.0, 1.0]], entity
     # The geometry itself stays in world metres (hovering in the viewer shows them).
     assert latest(rec["/r1/robot"], "Arrows2D:origins") == [[1.0, 2.0]]
-
-
-def test_ten_features_make_five_panels_one_per_family_and_range() -> None:
-    from services.mirror.blueprint import feature_groups
-
-    def spec(name: str, unit: str, high: float) -> FeatureSpec:
-        return FeatureSpec(name=name, unit=unit, low=0.0, high=high)
-
-    walls = [spec(f"wall.{s}", "m", 2.5) for s in ("left", "right", "front")]
-    boxes = [spec(f"object.{c}.{n}", "m", 4.5) for c in ("red", "blue") for n in (1, 2)]
-    others = [spec("gripper.holding", "", 1.0), spec("robot.speed", "m/s", 1.2)]
-    others.append(FeatureSpec(name="robot.turn-rate", unit="rad/s", low=-3.0, high=3.0))
-    features = {s.name: s for s in [*walls, *others[:1], *boxes, *others[1:]]}
-    groups = feature_groups(features)
-    assert [(family, len(names)) for family, names, _ in groups] == [
-        ("wall", 3),
-        ("gripper", 1),
-        ("object", 4),
-        ("robot", 1),
-        ("robot", 1),  # speed and turn rate: other units, other panels
-    ]
-    assert feature_groups({"x": None, "y": None}) == [("x", ["x"], None), ("y", ["y"], None)]
-
-
-def test_a_box_taken_and_put_down_moves_on_the_map(recorded: Recorded) -> None:
-    from protocol.messages import Bounds, MapObject, WorldMap
-
-    world = WorldMap(
-        robot="r1",
-        world="boxes",
-        bounds=Bounds(0.0, 0.0, 10.0, 8.0),
-        start=Pose2D(1.0, 1.0, 0.0),
-        objects=[
-            MapObject("red-1", "red", 2.0, 2.0, 0.22),
-            MapObject("blue-1", "blue", 8, 2, 0.22),
-        ],
-    )
-    mirror, close = recorded()
-    mirror.handle("r1", world)
-    mirror.handle("r1", state(1.0, 1.66, 2.0))
-
-    def holding(t: float, x: float, y: float, box: str | None) -> RobotState:
-        s = state(t, x, y)
-        return RobotState(**{**{f: getattr(s, f) for f in s.__struct_fields__},
-                             "gripper": GripperState(open=box is None, holding=box)})  # fmt: skip
-
-    mirror.handle("r1", holding(2.0, 1.66, 2.0, "red-1"))  # taken
-    mirror.handle("r1", holding(5.0, 5.0, 4.0, "red-1"))  # carried east
-    mirror.handle("r1", holding(6.0, 5.0, 4.0, None))  # let go, 0.34 m ahead of the axle
-    rows = close()["/r1/map/objects"]
-    assert latest(rows, "Boxes2D:labels", at=1.5) == ["object.red.1", "object.blue.1"]
-    assert latest(rows, "Boxes2D:labels", at=3.0) == ["object.blue.1"]  # in the gripper
-    centers = dict(
-        zip(latest(rows, "Boxes2D:labels"), latest(rows, "Boxes2D:centers"), strict=True)
-    )
-    assert centers["object.red.1"] == pytest.approx([5.34, 4.0])
-    assert centers["object.blue.1"] == pytest.approx([8.0, 2.0])

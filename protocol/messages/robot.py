@@ -19,6 +19,7 @@ from protocol.messages.base import (
     NonNegative,
     Point,
     Pose2D,
+    Text,
 )
 from protocol.messages.commands import TaskStatus
 
@@ -89,6 +90,24 @@ class Detections(Message, tag="detections"):
     robot: Name
     t: NonNegative
     objects: Annotated[list[Detection], Meta(max_length=MAX_OBJECTS)] = []
+
+
+class BoxMoved(Message, tag="box-moved"):
+    """A box the robot does not hold moved by contact (pushed or dragged) by ``distance`` m.
+
+    Published by the robot service on ``box_moved_key`` once the box came to rest (at
+    most once a second while a push goes on): from ``start`` to ``end`` (world frame),
+    at sim time ``t``. ``object_id`` is the wire id (``red-1``); ``message`` a line for
+    the teacher naming the box as its feature does (``object.red.1``).
+    """
+
+    robot: Name
+    t: NonNegative
+    object_id: Name
+    start: Point
+    end: Point
+    distance: NonNegative
+    message: Text = ""
 
 
 # --- world map (queryable) -------------------------------------------------------------------

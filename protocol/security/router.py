@@ -65,7 +65,7 @@ _ROBOT_COMMANDS = tuple(c for c in keys.COMMANDS if c not in FEATURE_COMMANDS)
 #: The identities of the bus, by Zenoh user name.
 IDENTITIES: dict[str, Identity] = {
     "robot": Identity(
-        publishes=(_key("state"), _key("scan"), _key("detections")),
+        publishes=(_key("state"), _key("scan"), _key("detections"), _key("box-moved")),
         serves=(*_commands(*_ROBOT_COMMANDS), _key("map")),
         tokens=("robot",),
     ),
@@ -76,14 +76,15 @@ IDENTITIES: dict[str, Identity] = {
     ),
     "segmenter": Identity(
         publishes=(_key("candidates"),),
-        advanced=(_key("boundaries"), _key("demo")),
+        advanced=(_key("boundaries"),),  # not demo: it publishes nothing there
         tokens=("segmenter",),
     ),
     "mirror": Identity(tokens=("mirror",)),
     "skills": Identity(
-        advanced=(_key("labels"),),
+        advanced=(_key("labels"), _key("performance")),
         serves=(_key("skills/cmd/*"), _key("repertoire")),
         tokens=("skills",),
+        teaches=True,  # it drives the robot when the teacher has it perform a task
     ),
     "console": Identity(tokens=("console",), teaches=True),
     "teacher": Identity(teaches=True),
@@ -91,7 +92,7 @@ IDENTITIES: dict[str, Identity] = {
 }
 
 #: Identities that run a service of ``apprentice up`` / compose (the others are clients).
-SERVICE_IDENTITIES = ("robot", "features", "segmenter", "mirror")
+SERVICE_IDENTITIES = ("robot", "features", "segmenter", "mirror", "skills")
 
 _EVERYTHING = [f"{keys.PREFIX}/**", f"{keys.PREFIX}/**/@adv/**"]
 

@@ -23,6 +23,10 @@ item. Out per robot:
   (a token under a wildcard would claim robots that may not exist), released with the
   robot's state after ``release_after`` idle seconds.
 
+It watches the feature service's liveliness token of every robot it serves: a
+demonstration whose feature service went away is finished as interrupted within
+``end_grace`` seconds, and resumed if its frames come back (see the tracker).
+
 Malformed payloads, and payloads whose ``robot`` is not the robot of their key, are
 dropped with a throttled warning naming the key and the field. The other bad-input rules
 are in :mod:`services.segmenter.tracker`. Stopping the service does not finish the open
@@ -41,7 +45,7 @@ import zenoh
 import zenoh.ext as zext
 
 from protocol import keys
-from protocol.bus import Inbox, Throttle, WriterGuard, payload_of
+from protocol.bus import Inbox, Presence, Throttle, WriterGuard, payload_of
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
@@ -258,8 +262,13 @@ class _Service:
                 f"robot {claimed!r} in a payload on {robot!r}'s key {key}", field="$.robot"
             )
 
-    def tick(self, now: float) -> None:
-        for tracker in self.trackers.values():
+    def tick(self, now: float, sources: frozenset[str] | None = None) -> None:
+        """Apply the wall-clock rules; ``sources``: robots whose feature service is alive."""
+        for robot, tracker in self.trackers.items():
+            if sources is not None and robot in sources:
+                tracker.source_back()
+            elif sources is not None:
+                tracker.source_lost(now)
             tracker.tick(now)
         if self.config.robot == keys.ANY_ROBOT:
             self._release_idle(now)
@@ -331,6 +340,8 @@ def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) 
         subscriber_detection=True,  # publishers can see it joined
     )
     listener = subscriber.sample_miss_listener(on_miss)
+    # Whose feature service is alive: a demonstration whose source went away is closed.
+    sources = Presence(session, keys.alive_key(config.robot, "features"), parse=_robot_of)
     try:
         if config.robot != keys.ANY_ROBOT:
             # Liveliness token right away, not at the first frame; after the subscriber,
@@ -346,15 +357,20 @@ def run(session: zenoh.Session, config: SegmenterConfig, stop: threading.Event) 
             config.params.min_agree,
             config.idle_timeout,
         )
-        _loop(service, inbox, stop)
+        _loop(service, inbox, stop, sources)
     finally:
+        sources.close()
         listener.undeclare()
         subscriber.undeclare()
         service.outbox.undeclare()
         service.guard.close()
 
 
-def _loop(service: _Service, inbox: Inbox[_Item], stop: threading.Event) -> None:
+def _robot_of(key: str) -> str:
+    return keys.parse_alive_key(key)[0]
+
+
+def _loop(service: _Service, inbox: Inbox[_Item], stop: threading.Event, sources: Presence) -> None:
     next_tick = time.monotonic() + TICK
     while not stop.is_set():
         timeout = max(0.0, next_tick - time.monotonic())
@@ -369,5 +385,5 @@ def _loop(service: _Service, inbox: Inbox[_Item], stop: threading.Event) -> None
             except Exception:  # a bug must not take every robot's segmentation down with it
                 log.exception("internal error on %s: message dropped", item[1])
         if now >= next_tick:
-            service.tick(now)
+            service.tick(now, sources.alive())
             next_tick = now + TICK
