@@ -35,6 +35,7 @@ frames/s, against 10.7 % for a ``*`` subscriber with a callback and an inbox).
 
 from __future__ import annotations
 
+import gc
 import hashlib
 import logging
 import threading
@@ -63,6 +64,8 @@ REBALANCE = 0.1
 SETTLE = 1.0
 #: Samples a robot's channel holds (a whole cached demonstration may come at once).
 FEED_CAPACITY = 1 << 17
+#: How often the worker moves what it holds out of the cyclic collector's reach, seconds.
+FREEZE_EVERY = 5.0
 #: The service whose shards these are.
 SERVICE = "segmenter"
 
@@ -292,7 +295,7 @@ def serve(
     shard = Shard(session, name)
     feeds = Feeds(session, inbox, service)
     log.info("segmenter shard %s: serving the robots it owns", shard.me)
-    next_tick = time.monotonic()
+    next_tick = next_freeze = time.monotonic()
     try:
         while not stop.is_set():
             now = time.monotonic()
@@ -307,6 +310,12 @@ def serve(
                 service.tick(now)
                 rebalance(shard, feeds, service, now)
                 next_tick = now + REBALANCE
+            if now >= next_freeze:
+                # Hundreds of robots' windows are millions of long-lived objects: a full
+                # collection over them stalled every robot for 0.3-0.5 s (lag p99). Frozen,
+                # they are freed by reference counting as before, only not scanned.
+                gc.freeze()
+                next_freeze = now + FREEZE_EVERY
             stop.wait(DRAIN)
     finally:
         feeds.close_all()
