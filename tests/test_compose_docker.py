@@ -8,7 +8,7 @@ copy of this clone (tests/test_compose_stack.py), under its own project name and
    hardened (no capabilities, no privilege gain, read-only root, non-root user) with
    named volumes only.
 2. The README's ``docker compose run --rm teacher`` gives boundaries that ``apprentice
-   watch`` on the host receives, and labels that reach a host-side watcher, and it
+   watch`` on the host receives, with the skills service's labels, and it
    recreates and restarts nothing; neither does a plain ``docker compose up``.
 3. The viewer answers on the host's loopback and nowhere in the compose network.
 4. ``deploy/compose-up.sh -f deploy/tls.yaml``: TLS, and it stays on for the plain
@@ -29,7 +29,7 @@ import urllib.request
 from pathlib import Path
 
 import pytest
-from test_compose_stack import SERVICES, LabelWatch, Stack, docker, docker_available
+from test_compose_stack import SERVICES, Stack, docker, docker_available
 from test_up_support import Proc, boundaries, wait_until
 
 pytestmark = [
@@ -115,7 +115,6 @@ def teach(stack: Stack, tmp_path: Path, tls: bool = False) -> str:
     """The README's teacher, plain; its boundaries at the host's watch, its labels too."""
     before = stack.identities()
     watch = host_watch(stack, tmp_path, f"watch-{'tls' if tls else 'tcp'}", tls)
-    labels = LabelWatch(stack, tls)
     try:
         teacher = stack.compose("run", "--rm", "teacher")
         assert teacher.returncode == 0, teacher.stdout[-3000:] + teacher.stderr[-3000:]
@@ -124,13 +123,21 @@ def teach(stack: Stack, tmp_path: Path, tls: bool = False) -> str:
         demo = str(taught[0]["demo"])
         found = wait_until(lambda: boundaries(watch.json_lines(), demo), 60, "the host's watch")
         assert [b["index"] for b in found] == [b["index"] for b in taught]
-        # The skills service labels each closed segment: one per boundary, and the last
-        # after the summary (the segment the demonstration's end closed).
-        wanted = len(taught) + 1
-        got = wait_until(lambda: len(labels.of(demo)) >= wanted and labels.of(demo), 60, "labels")
-        assert sorted(label.index for label in got) == list(range(1, wanted + 1))
+
+        # The skills service labels each closed segment, and the host's watch prints each:
+        # one per boundary, and the last after the summary (the segment the end closed).
+        def labels() -> set[int]:
+            events = watch.json_lines()
+            return {
+                int(e["index"])
+                for e in events
+                if e.get("type") == "segment-label" and e.get("demo") == demo
+            }
+
+        wanted = set(range(1, len(taught) + 2))
+        wait_until(lambda: labels() >= wanted, 60, "the labels at the host's watch")
+        assert labels() == wanted
     finally:
-        labels.close()
         watch.interrupt()
     assert stack.identities() == before, "docker compose run --rm teacher recreated a container"
     return demo

@@ -4,25 +4,20 @@
 writes that copy's ``.env``, as in a user's clone), under its own project name and ports.
 Every ``docker compose`` call after the first ``compose-up.sh`` is *plain*: no ``-f``, no
 ``COMPOSE_*`` and no ``APPRENTICE_*`` variable, so all it knows comes from the ``.env``.
-:class:`LabelWatch` is a host-side watcher of the skills service's labels.
 """
 
 from __future__ import annotations
 
 import json
 import os
-import queue
 import shutil
 import subprocess
 from pathlib import Path
 from typing import Any
 
-import zenoh
 from conftest import free_port
 
-from protocol import keys, security
-from protocol.messages import SegmentLabel, decode
-from protocol.session import ZenohOptions, open_session
+from protocol import security
 
 REPO = Path(__file__).resolve().parents[1]
 SERVICES = ("router", "robot", "features", "segmenter", "skills", "mirror")
@@ -159,33 +154,3 @@ class Stack:
     def endpoint(self, tls: bool = False) -> str:
         """The bus as the host reaches it (the router's published port, loopback)."""
         return f"{'tls' if tls else 'tcp'}/127.0.0.1:{self.zenoh_port}"
-
-
-class LabelWatch:
-    """A host-side session (the watcher identity) collecting the skills service's labels."""
-
-    def __init__(self, stack: Stack, tls: bool = False, robot: str = "r1") -> None:
-        ca = stack.tls_ca() if tls else None
-        options = ZenohOptions(
-            mode="client",
-            connect=(stack.endpoint(tls),),
-            multicast=False,
-            security=stack.secrets.client("watcher", tls_ca=ca),
-        )
-        self.labels: queue.SimpleQueue[SegmentLabel] = queue.SimpleQueue()
-        self.seen: list[SegmentLabel] = []
-        self.session = open_session(options)
-        self.sub = self.session.declare_subscriber(keys.labels_key(robot), self._on_label)
-
-    def _on_label(self, sample: zenoh.Sample) -> None:
-        self.labels.put(decode(sample.payload.to_bytes(), SegmentLabel))
-
-    def of(self, demo: str) -> list[SegmentLabel]:
-        """The labels received so far for ``demo``."""
-        while not self.labels.empty():
-            self.seen.append(self.labels.get())
-        return [label for label in self.seen if label.demo == demo]
-
-    def close(self) -> None:
-        self.sub.undeclare()
-        self.session.close()
