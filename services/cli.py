@@ -12,22 +12,7 @@ import sys
 from collections.abc import Sequence
 
 from protocol.errors import ApprenticeError
-
-#: name -> (module with main(argv), one-line help). Order is the order ``--help`` shows.
-SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("services.demo.cli", "run the paper's four demonstrations headless and score them"),
-    "segment": ("services.segmenter.offline", "segment a recorded feature log offline"),
-    "robot": ("services.robot.cli", "run the MuJoCo robot service (world, laser, camera, gripper)"),
-    "features": ("services.features.cli", "run the feature service (the salient features)"),
-    "segmenter": ("services.segmenter.cli", "run the online segmenter service"),
-    "mirror": ("services.mirror.cli", "mirror a robot's run into the Rerun viewer"),
-    "watch": ("services.watch", "print boundary and demonstration events from the bus"),
-    "console": ("tui.cli", "open the Textual teaching console"),
-    "up": ("services.launch.up", "start robot, features, segmenter and mirror on this machine"),
-    "health": ("services.health", "exit 0 when a service's liveliness token is on the bus"),
-    "skills": ("services.skills.cli", "behavior labels, the repertoire, task models, export"),
-    "perform": ("services.skills.perform_cli", "perform a learned task model with the robot"),
-}
+from services.commands import SUBCOMMANDS
 
 
 def usage() -> str:

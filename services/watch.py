@@ -32,7 +32,7 @@ from typing import Any, TextIO
 import zenoh
 import zenoh.ext as zext
 
-from protocol import keys
+from protocol import cli_flags, keys
 from protocol.bus import Inbox, Throttle, alive_now, payload_of, service_name
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.events import MEMORY, Event, EventId, EventLedger, conflict_text, event_id
@@ -60,15 +60,6 @@ from services.logs import add_log_level_argument, setup_logging
 from services.segmenter import methods
 
 log = logging.getLogger("apprentice.watch")
-
-
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows defaults, except empty ones ("None", "False", "[]") that say nothing."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        if action.default in (None, False, []):
-            return action.help or ""
-        return super()._get_help_string(action) or ""
 
 
 @dataclass(frozen=True)
@@ -369,7 +360,7 @@ def build_parser() -> argparse.ArgumentParser:
         "summary with segments) as they arrive, one readable line each or JSON lines. "
         "Joining late prints the current demonstration's history first; duplicates are "
         "dropped; missed samples are reported on stderr.",
-        formatter_class=HelpFormatter,
+        formatter_class=cli_flags.HelpFormatter,
     )
     parser.add_argument("--robot", default="r1", metavar="ID|*", help="robot to watch, or '*'")
     parser.add_argument(

@@ -18,7 +18,7 @@ import zenoh
 
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, options_from_args
-from services.cli import SUBCOMMANDS
+from services.commands import SUBCOMMANDS
 
 RunFn = Callable[[zenoh.Session, threading.Event], Any]
 
@@ -31,9 +31,6 @@ def prepare(name: str, argv: Sequence[str]) -> tuple[ZenohOptions, RunFn]:
     make_parser = getattr(module, "build_parser", None) or getattr(module, "parser", None)
     config_from_args = getattr(module, "config_from_args", None)
     run = getattr(module, "run", None)
-    if name == "robot" and config_from_args is None:
-        # services.robot.cli builds its RobotConfig inside main(); mirror that mapping.
-        config_from_args, run = (lambda args: None), _robot_run
     if make_parser is None or config_from_args is None or run is None:
         raise ApprenticeError(
             f"{module.__name__} cannot run in-process: expected build_parser() (or parser()), "
@@ -41,26 +38,4 @@ def prepare(name: str, argv: Sequence[str]) -> tuple[ZenohOptions, RunFn]:
         )
     args: argparse.Namespace = make_parser().parse_args(list(argv))
     config = config_from_args(args)
-    if name == "robot" and run is _robot_run:
-        config = _robot_config(args)
     return options_from_args(args), lambda session, stop: run(session, config, stop)
-
-
-def _robot_run(session: zenoh.Session, config: Any, stop: threading.Event) -> None:
-    from services.robot.service import run
-
-    run(session, config, stop)
-
-
-def _robot_config(args: argparse.Namespace) -> Any:
-    from services.robot.config import RobotConfig
-
-    return RobotConfig(
-        world=args.world,
-        robot=args.robot,
-        speed=args.speed,
-        max_speed=args.max_speed,
-        lead=args.lead,
-        seed=args.seed,
-        cruise=args.cruise,
-    )

@@ -36,7 +36,6 @@ from services.launch import launcher
 from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
 from services.logs import add_log_level_argument, setup_logging
 from services.segmenter.params import add_param_arguments, params_from_args
-from services.watch import HelpFormatter
 
 log = logging.getLogger("apprentice.up")
 
@@ -390,7 +389,7 @@ def parser() -> argparse.ArgumentParser:
         "as supervised child processes on one local Zenoh bus: print where to connect "
         "(console, watch, the Rerun web viewer), restart a service that dies, stop them all "
         "on Ctrl-C or SIGTERM.",
-        formatter_class=HelpFormatter,
+        formatter_class=cli_flags.HelpFormatter,
     )
     p.add_argument(
         "--world", choices=list(world_names()), default="single-room", help="world to load"

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 
-from protocol import keys
+from protocol import cli_flags, keys
 from protocol.session import (
     add_zenoh_arguments,
     open_session,
@@ -16,7 +16,6 @@ from protocol.session import (
 from services.logs import add_log_level_argument, setup_logging
 from services.segmenter.params import add_param_arguments, params_from_args
 from services.segmenter.service import SegmenterConfig, run
-from services.watch import HelpFormatter
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -28,7 +27,7 @@ def build_parser() -> argparse.ArgumentParser:
         "publish per-feature candidates, behavior boundaries (as soon as they are certain) and "
         "a summary when each demonstration ends. Starting or restarting mid-demonstration "
         "replays it from the feature service's history and reaches the same boundaries.",
-        formatter_class=HelpFormatter,
+        formatter_class=cli_flags.HelpFormatter,
     )
     parser.add_argument(
         "--robot",
