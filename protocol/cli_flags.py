@@ -55,12 +55,20 @@ class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
 
 def normalize(parser: argparse.ArgumentParser) -> None:
-    """Give ``parser`` the project's help: :class:`HelpFormatter`, and ``--robot ID``
-    spelled one way (its help says when ``*`` is allowed too)."""
+    """Give ``parser`` and each of its subcommands the project's conventions: the one
+    :class:`HelpFormatter`, ``--version``, and ``--robot ID`` spelled one way (its help
+    says when ``*`` is allowed too). Call it once a parser has all its arguments."""
     parser.formatter_class = HelpFormatter
-    robot = parser._option_string_actions.get("--robot")  # argparse keeps no public table
+    options = parser._option_string_actions  # argparse keeps no public table
+    robot = options.get("--robot")
     if robot is not None:
         robot.metavar = "ID"
+    if "--version" not in options:
+        parser.add_argument("--version", action="version", version=f"apprentice {version()}")
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in action.choices.values():
+                normalize(sub)
 
 
 def version() -> str:

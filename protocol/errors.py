@@ -20,5 +20,5 @@ class ProtocolError(ApprenticeError):
         self.field = field
 
 
-class KeyError_(ApprenticeError):  # trailing _ : not the builtin KeyError
+class KeyFormatError(ApprenticeError):
     """A key expression, robot id or service name does not have the expected form."""

@@ -7,7 +7,7 @@ band: the features key carries ``DemoStarted | FeatureFrame | DemoEnded`` and th
 boundaries key ``Boundary | DemoSummary``, so no consumer re-orders across keys.
 
 Each key has a builder (``state_key("r1")``) and a parser (``parse_state_key(key)``)
-that returns the robot id, or raises :class:`KeyError_` naming the expected form.
+that returns the robot id, or raises :class:`KeyFormatError` naming the expected form.
 Builders accept ``"*"`` as the robot, for subscribers that serve every robot.
 """
 
@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import re
 
-from protocol.errors import KeyError_
+from protocol.errors import KeyFormatError
 
 PREFIX = "apprentice/@v2"
 
@@ -47,7 +47,7 @@ def validate_robot(robot: str, *, wildcard: bool = False) -> str:
     if wildcard and robot == ANY_ROBOT:
         return robot
     if not isinstance(robot, str) or not ROBOT_ID_RE.match(robot):
-        raise KeyError_(
+        raise KeyFormatError(
             f"invalid robot id {robot!r}: expected 1-32 characters of a-z, 0-9, '_' or '-', "
             "starting with a letter or digit" + (" (or '*' for every robot)" if wildcard else "")
         )
@@ -64,13 +64,13 @@ def _parse(key: str, *suffix: str) -> str:
     parts = str(key).split("/")
     head = PREFIX.split("/")
     if len(parts) != len(head) + 1 + len(suffix) or parts[: len(head)] != head:
-        raise KeyError_(f"key {key!r} does not have the form {expected!r}")
+        raise KeyFormatError(f"key {key!r} does not have the form {expected!r}")
     if tuple(parts[len(head) + 1 :]) != suffix:
-        raise KeyError_(f"key {key!r} does not have the form {expected!r}")
+        raise KeyFormatError(f"key {key!r} does not have the form {expected!r}")
     try:
         return validate_robot(parts[len(head)])
-    except KeyError_ as exc:
-        raise KeyError_(f"key {key!r}: {exc}") from None
+    except KeyFormatError as exc:
+        raise KeyFormatError(f"key {key!r}: {exc}") from None
 
 
 def state_key(robot: str) -> str:
@@ -166,7 +166,7 @@ def parse_demo_key(key: str) -> str:
 def cmd_key(robot: str, command: str) -> str:
     """Queryable for one teacher command; ``command`` is one of :data:`COMMANDS`."""
     if command not in COMMANDS:
-        raise KeyError_(f"unknown command {command!r}: expected one of {', '.join(COMMANDS)}")
+        raise KeyFormatError(f"unknown command {command!r}: expected one of {', '.join(COMMANDS)}")
     return _build(robot, "cmd", command)
 
 
@@ -174,7 +174,7 @@ def parse_cmd_key(key: str) -> tuple[str, str]:
     """``(robot, command)`` of a :func:`cmd_key`."""
     parts = str(key).split("/")
     if len(parts) < 2 or parts[-1] not in COMMANDS:
-        raise KeyError_(
+        raise KeyFormatError(
             f"key {key!r} does not have the form {PREFIX}/<robot>/cmd/<command> "
             f"with <command> one of {', '.join(COMMANDS)}"
         )
@@ -184,7 +184,7 @@ def parse_cmd_key(key: str) -> tuple[str, str]:
 def alive_key(robot: str, service: str = "*") -> str:
     """Liveliness token of ``service`` for ``robot`` (``*`` for every service)."""
     if service != "*" and service not in SERVICES:
-        raise KeyError_(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
+        raise KeyFormatError(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
     return _build(robot, "alive", service)
 
 
@@ -192,7 +192,7 @@ def parse_alive_key(key: str) -> tuple[str, str]:
     """``(robot, service)`` of an :func:`alive_key`."""
     parts = str(key).split("/")
     if len(parts) < 2 or parts[-1] not in SERVICES:
-        raise KeyError_(
+        raise KeyFormatError(
             f"key {key!r} does not have the form {PREFIX}/<robot>/alive/<service> "
             f"with <service> one of {', '.join(SERVICES)}"
         )
@@ -206,9 +206,9 @@ def writer_key(robot: str, service: str, zid: str = "*") -> str:
     first one's token here and refuses to start (or, started at the same time, both warn).
     """
     if service not in SERVICES:
-        raise KeyError_(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
+        raise KeyFormatError(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
     if zid != "*" and not re.fullmatch(r"[0-9a-f]{1,64}", zid):
-        raise KeyError_(f"invalid session id {zid!r}: expected up to 64 hex digits")
+        raise KeyFormatError(f"invalid session id {zid!r}: expected up to 64 hex digits")
     return _build(robot, "writer", service, zid)
 
 
@@ -216,7 +216,7 @@ def parse_writer_key(key: str) -> tuple[str, str, str]:
     """``(robot, service, zid)`` of a :func:`writer_key`."""
     parts = str(key).split("/")
     if len(parts) < 3 or parts[-2] not in SERVICES:
-        raise KeyError_(
+        raise KeyFormatError(
             f"key {key!r} does not have the form {PREFIX}/<robot>/writer/<service>/<zid>"
         )
     return _parse("/".join(parts[:-2]), "writer"), parts[-2], parts[-1]
@@ -237,7 +237,7 @@ def robot_of(key: str) -> str:
     parts = str(key).split("/")
     head = PREFIX.split("/")
     if len(parts) <= len(head) or parts[: len(head)] != head:
-        raise KeyError_(f"key {key!r} does not start with {PREFIX}/<robot>/")
+        raise KeyFormatError(f"key {key!r} does not start with {PREFIX}/<robot>/")
     return validate_robot(parts[len(head)])
 
 
@@ -273,7 +273,7 @@ def parse_repertoire_key(key: str) -> str:
 def skills_cmd_key(robot: str, command: str) -> str:
     """Queryable for one skills command; ``command`` is one of :data:`SKILLS_COMMANDS`."""
     if command not in SKILLS_COMMANDS:
-        raise KeyError_(
+        raise KeyFormatError(
             f"unknown skills command {command!r}: expected one of {', '.join(SKILLS_COMMANDS)}"
         )
     return _build(robot, "skills", "cmd", command)
@@ -283,7 +283,7 @@ def parse_skills_cmd_key(key: str) -> tuple[str, str]:
     """``(robot, command)`` of a :func:`skills_cmd_key`."""
     parts = str(key).split("/")
     if len(parts) < 3 or parts[-1] not in SKILLS_COMMANDS:
-        raise KeyError_(
+        raise KeyFormatError(
             f"key {key!r} does not have the form {PREFIX}/<robot>/skills/cmd/<command> "
             f"with <command> one of {', '.join(SKILLS_COMMANDS)}"
         )
@@ -293,8 +293,3 @@ def parse_skills_cmd_key(key: str) -> tuple[str, str]:
 def velocity_cmd_key(robot: str) -> str:
     """Queryable of the robot service for :class:`VelocityCommand` (reactive controllers)."""
     return _build(robot, "cmd", "velocity")
-
-
-def parse_velocity_cmd_key(key: str) -> str:
-    """Robot id of a :func:`velocity_cmd_key`."""
-    return _parse(key, "cmd", "velocity")

@@ -31,6 +31,7 @@ from protocol.bus import poll
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import CommandReply, decode, encode
 from protocol.security import ClientSecurity, client_from_env, security_hint
+from protocol.zenoh_errors import config_error, open_error
 
 ENV_PREFIX = "APPRENTICE_ZENOH_"
 JSON = zenoh.Encoding.APPLICATION_JSON
@@ -59,7 +60,6 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser) -> None:
     """
     cli_flags.normalize(parser)
     env = os.environ
-    parser.add_argument("--version", action="version", version=f"apprentice {cli_flags.version()}")
     group = parser.add_argument_group("zenoh", "how this process joins the Zenoh bus")
     group.add_argument(
         "-m",
@@ -141,18 +141,19 @@ def zenoh_config(options: ZenohOptions) -> zenoh.Config:
         for path, value in {**secured, **options.extra}.items():
             conf.insert_json5(path, json.dumps(value))
     except zenoh.ZError as exc:
-        raise ApprenticeError(f"invalid Zenoh configuration: {exc}") from None
+        what = str(options.config_file) if options.config_file is not None else "the flags"
+        raise config_error(exc, what) from None
     return conf
 
 
 def open_session(options: ZenohOptions) -> zenoh.Session:
-    """Open a Zenoh session, turning Zenoh's error into one that says what to check."""
+    """Open a Zenoh session; Zenoh's error becomes a cause and a remedy
+    (:func:`protocol.zenoh_errors.open_error`: nothing listening is not a password problem)."""
     try:
         return zenoh.open(zenoh_config(options))
     except zenoh.ZError as exc:
-        where = ", ".join(options.listen or options.connect) or "default endpoints"
         hint = security_hint(options) if options.connect else ""
-        raise ApprenticeError(f"could not open a Zenoh session ({where}): {exc}{hint}") from None
+        raise open_error(exc, options.connect, options.listen, hint) from None
 
 
 def request(

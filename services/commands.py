@@ -21,4 +21,8 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "health": ("services.health", "exit 0 when a service's liveliness token is on the bus"),
     "skills": ("services.skills.cli", "behavior labels, the repertoire, task models, export"),
     "perform": ("services.skills.perform_cli", "perform a learned task model with the robot"),
+    "security": (
+        "protocol.security.cli",
+        "make a secured bus's credentials, print its access list",
+    ),
 }

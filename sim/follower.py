@@ -165,10 +165,6 @@ class PurePursuit:
         """The last commanded forward speed (negative when reversing), m/s."""
         return self.direction * self.speed
 
-    def reset(self) -> None:
-        """Forget the last command (after the robot stopped)."""
-        self.speed = self.omega = 0.0
-
     def brake(self, dt: float) -> tuple[float, float]:
         """Slow down to a standstill at the deceleration limit."""
         return self._limit(0.0, 0.0, dt)

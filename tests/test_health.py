@@ -142,10 +142,11 @@ def test_cli_with_only_the_container_environment(tmp_path: Path) -> None:
 
 def test_an_unreachable_router_fails_within_the_timeout() -> None:
     """The deployment's client config retries the router forever; the check must not."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
     env = dict(
         os.environ,
         APPRENTICE_ZENOH_MODE="client",
-        APPRENTICE_ZENOH_CONNECT=f"tcp/127.0.0.1:{free_port()}",  # nobody listens there
+        APPRENTICE_ZENOH_CONNECT=endpoint,  # nobody listens there
         APPRENTICE_ZENOH_CONFIG=str(REPO / "deploy" / "zenoh-client.json5"),
     )
     argv = [sys.executable, "-m", "services.cli", "health", "--service", "robot"]
@@ -153,4 +154,5 @@ def test_an_unreachable_router_fails_within_the_timeout() -> None:
         [*argv, "--timeout", "1"], env=env, capture_output=True, text=True, timeout=30
     )
     assert run.returncode == 1
-    assert "could not open a Zenoh session" in run.stderr
+    assert f"nothing listens at {endpoint}" in run.stderr and ".rs:" not in run.stderr
+    assert "credentials" not in run.stderr  # nobody there is not a password problem

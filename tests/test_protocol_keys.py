@@ -7,7 +7,7 @@ from collections.abc import Callable
 import pytest
 
 from protocol import keys
-from protocol.errors import KeyError_
+from protocol.errors import KeyFormatError
 
 PAIRS: list[tuple[Callable[[str], str], Callable[[str], str], str]] = [
     (keys.state_key, keys.parse_state_key, "state"),
@@ -32,35 +32,35 @@ def test_build_and_parse_are_inverse(
     assert key == f"apprentice/@v2/r1/{suffix}"
     assert parse(key) == "r1"
     assert build("*") == f"apprentice/@v2/*/{suffix}"
-    with pytest.raises(KeyError_, match="does not have the form"):
+    with pytest.raises(KeyFormatError, match="does not have the form"):
         parse(f"apprentice/@v2/r1/{suffix}/extra")
-    with pytest.raises(KeyError_, match="does not have the form"):
+    with pytest.raises(KeyFormatError, match="does not have the form"):
         parse(f"apprentice/@v1/r1/{suffix}")  # another wire version
-    with pytest.raises(KeyError_, match="invalid robot id"):
+    with pytest.raises(KeyFormatError, match="invalid robot id"):
         parse(f"apprentice/@v2/R 1/{suffix}")
 
 
 def test_commands_and_alive_keys() -> None:
     assert keys.cmd_key("r1", "gripper") == "apprentice/@v2/r1/cmd/gripper"
     assert keys.parse_cmd_key("apprentice/@v2/r2/cmd/waypoints") == ("r2", "waypoints")
-    with pytest.raises(KeyError_, match="expected one of waypoints, stop"):
+    with pytest.raises(KeyFormatError, match="expected one of waypoints, stop"):
         keys.cmd_key("r1", "teleport")
-    with pytest.raises(KeyError_):
+    with pytest.raises(KeyFormatError):
         keys.parse_cmd_key("apprentice/@v2/r1/cmd/teleport")
     assert keys.alive_key("r1", "robot") == "apprentice/@v2/r1/alive/robot"
     assert keys.alive_key("*") == "apprentice/@v2/*/alive/*"
     assert keys.parse_alive_key("apprentice/@v2/r1/alive/segmenter") == ("r1", "segmenter")
-    with pytest.raises(KeyError_, match="unknown service"):
+    with pytest.raises(KeyFormatError, match="unknown service"):
         keys.alive_key("r1", "toaster")
 
 
 @pytest.mark.parametrize("robot", ["", "R1", "r 1", "-r", "a" * 33, "r/1", "r*", "**"])
 def test_bad_robot_ids_are_rejected_with_the_expected_form(robot: str) -> None:
-    with pytest.raises(KeyError_, match="expected 1-32 characters"):
+    with pytest.raises(KeyFormatError, match="expected 1-32 characters"):
         keys.state_key(robot)
 
 
 def test_robot_of_routes_wildcard_subscriptions() -> None:
     assert keys.robot_of("apprentice/@v2/r7/features") == "r7"
-    with pytest.raises(KeyError_, match="does not start with"):
+    with pytest.raises(KeyFormatError, match="does not start with"):
         keys.robot_of("other/@v2/r7/features")

@@ -252,7 +252,7 @@ def test_a_secured_up_serves_its_members_only(tmp_path: Path) -> None:
             text=True,
             timeout=60,
         )
-        assert refused.returncode != 0 and "could not open a Zenoh session" in refused.stderr
+        assert refused.returncode != 0 and "answered but refused this session" in refused.stderr
     finally:
         assert up.interrupt() == 0, up.err()[-3000:]
 
@@ -268,7 +268,7 @@ def test_a_tls_bus_works_end_to_end(tmp_path: Path) -> None:
         boundary = drive_and_watch(tmp_path, endpoint, store, tls / "ca.pem")
         assert boundary["index"] == 1
         # A client that does not trust the bus's CA is refused.
-        with pytest.raises(ApprenticeError, match="could not open a Zenoh session"):
+        with pytest.raises(ApprenticeError, match="answered but refused this session"):
             open_session(
                 ZenohOptions(
                     mode="client",

@@ -9,7 +9,7 @@ import msgspec
 import pytest
 
 from protocol import keys
-from protocol.errors import ApprenticeError, KeyError_, ProtocolError
+from protocol.errors import ApprenticeError, KeyFormatError, ProtocolError
 from protocol.messages import RenameBehavior, SegmentLabel, decode, encode
 from services.skills.naming import propose_name
 from services.skills.purity import overlaps, purity
@@ -196,7 +196,7 @@ def test_keys_and_messages_of_the_skills_section() -> None:
     assert keys.parse_skills_cmd_key(keys.skills_cmd_key("r1", "rename")) == ("r1", "rename")
     assert keys.parse_repertoire_key(keys.repertoire_key("r3")) == "r3"
     assert keys.alive_key("r1", "skills") == "apprentice/@v2/r1/alive/skills"
-    with pytest.raises(KeyError_, match="expected one of rename"):
+    with pytest.raises(KeyFormatError, match="expected one of rename"):
         keys.skills_cmd_key("r1", "delete")
     with pytest.raises(ProtocolError, match="name"):
         decode(

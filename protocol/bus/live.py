@@ -68,7 +68,7 @@ Parse = Callable[[str], str]
 
 
 def service_name(key: str) -> str:
-    """The service of an ``alive_key`` (raises :class:`~protocol.errors.KeyError_` if not one)."""
+    """The service of an ``alive_key`` (raises :class:`~protocol.errors.KeyFormatError` if not)."""
     return keys.parse_alive_key(key)[1]
 
 

@@ -28,9 +28,8 @@ from services.logs import add_log_level_argument, setup_logging
 log = logging.getLogger("apprentice.demo")
 
 
-def parse(argv: Sequence[str]) -> DemoConfig:
-    """Parse ``apprentice demo`` arguments into a :class:`DemoConfig`."""
-    names = list(builtin.PAPER)
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``apprentice demo``."""
     parser = argparse.ArgumentParser(
         prog="apprentice demo",
         description="Run scripted demonstrations headless: start the robot, feature, "
@@ -42,7 +41,7 @@ def parse(argv: Sequence[str]) -> DemoConfig:
         formatter_class=cli_flags.HelpFormatter,
     )
     parser.add_argument(
-        "scenario", nargs="?", default="all", help=f"one of {', '.join(names)}, or all"
+        "scenario", nargs="?", default="all", help=f"one of {', '.join(builtin.PAPER)}, or all"
     )
     parser.add_argument(
         "--scenario",
@@ -141,7 +140,14 @@ def parse(argv: Sequence[str]) -> DemoConfig:
         help="log level of the started services (their logs go to OUT/<scenario>/logs)",
     )
     add_log_level_argument(parser)
-    cli_flags.normalize(parser)  # --robot ID, the project's help style
+    cli_flags.normalize(parser)  # --robot ID, --version, the project's help style
+    return parser
+
+
+def parse(argv: Sequence[str]) -> DemoConfig:
+    """Parse ``apprentice demo`` arguments into a :class:`DemoConfig`."""
+    names = list(builtin.PAPER)
+    parser = build_parser()
     args = parser.parse_args(list(argv))
     setup_logging(args.log_level)
     if args.scenario != "all" and args.scenario not in names:

@@ -5,16 +5,16 @@ from __future__ import annotations
 import argparse
 import os
 import re
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from protocol import keys
 from protocol.errors import ApprenticeError
-from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
+from protocol.session import add_zenoh_arguments
 from services.features.registry import STATIC_FEATURES
 from services.features.service import FeaturesConfig, run
-from services.logs import add_log_level_argument, setup_logging
+from services.logs import add_log_level_argument
+from services.serve import serve
 
 #: The scan comes at 10 Hz; a frame needs a scan of its own tick, so no faster than that.
 MAX_RATE = 10.0
@@ -108,10 +108,4 @@ def config_from_args(args: argparse.Namespace) -> FeaturesConfig:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, open the Zenoh session and serve features until SIGINT/SIGTERM."""
-    args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    setup_logging(args.log_level)
-    config = config_from_args(args)
-    stop = stop_event()
-    with open_session(options_from_args(args)) as session:
-        run(session, config, stop)
-    return 0
+    return serve(argv, parser, config_from_args, run)

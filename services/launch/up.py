@@ -506,6 +506,7 @@ def parser() -> argparse.ArgumentParser:
     )
     add_param_arguments(p)
     add_log_level_argument(p)
+    cli_flags.normalize(p)  # --version, --robot ID
     return p
 
 

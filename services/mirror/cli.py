@@ -3,16 +3,16 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from protocol import keys
-from protocol.errors import KeyError_
-from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
-from services.logs import add_log_level_argument, setup_logging
+from protocol.errors import KeyFormatError
+from protocol.session import add_zenoh_arguments
+from services.logs import add_log_level_argument
 from services.mirror.outputs import DEFAULT_KEEP, DEFAULT_MAX_MB, OutputConfig
 from services.mirror.service import MirrorConfig, run
+from services.serve import serve
 
 DESCRIPTION = """\
 Mirror a robot's run into Rerun, on a sim_time timeline: the map (walls, obstacles,
@@ -37,7 +37,7 @@ examples:
 def _robot(text: str) -> str:
     try:
         return keys.validate_robot(text, wildcard=True)
-    except KeyError_ as exc:
+    except KeyFormatError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
@@ -185,10 +185,4 @@ def config_from_args(args: argparse.Namespace) -> MirrorConfig:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the mirror until SIGINT or SIGTERM; 0 on a clean stop."""
-    args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    setup_logging(args.log_level)
-    config = config_from_args(args)
-    stop = stop_event()
-    with open_session(options_from_args(args)) as session:
-        run(session, config, stop)
-    return 0
+    return serve(argv, parser, config_from_args, run)

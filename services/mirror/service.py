@@ -28,7 +28,7 @@ import zenoh.ext as zext
 
 from protocol import keys
 from protocol.bus import Presence, Throttle, payload_of
-from protocol.errors import KeyError_, ProtocolError
+from protocol.errors import KeyFormatError, ProtocolError
 from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     Candidate,
@@ -150,7 +150,7 @@ class _Worker:
     def _draw(self, item: Item) -> None:
         try:
             robot = keys.robot_of(item.key)
-        except KeyError_ as exc:
+        except KeyFormatError as exc:
             self.drops.drop(item.key, str(exc))
             return
         if robot not in self._seen and len(self._seen) >= MAX_ROBOTS:

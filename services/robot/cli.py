@@ -5,14 +5,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import sys
 from collections.abc import Sequence
 from typing import Any
 
-from protocol.session import add_zenoh_arguments, open_session, options_from_args, stop_event
-from services.logs import add_log_level_argument, setup_logging
+from protocol.session import add_zenoh_arguments
+from services.logs import add_log_level_argument
 from services.robot.config import RobotConfig
 from services.robot.translate import sim_errors
+from services.serve import serve
 from sim.robot import MAX_SPEED
 from sim.sensors import CameraNoise
 from sim.worlds import WORLDS
@@ -174,10 +174,4 @@ def run(session: Any, config: RobotConfig, stop: Any) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, open the session and run the robot until SIGINT/SIGTERM."""
-    args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
-    setup_logging(args.log_level)
-    config = config_from_args(args)
-    stop = stop_event()
-    with open_session(options_from_args(args)) as session:
-        run(session, config, stop)
-    return 0
+    return serve(argv, parser, config_from_args, run)

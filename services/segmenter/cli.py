@@ -8,14 +8,12 @@ from collections.abc import Sequence
 from protocol import cli_flags, keys
 from protocol.session import (
     add_zenoh_arguments,
-    open_session,
-    options_from_args,
-    stop_event,
     wait_for_peers,
 )
-from services.logs import add_log_level_argument, setup_logging
+from services.logs import add_log_level_argument
 from services.segmenter.params import add_param_arguments, params_from_args
 from services.segmenter.service import SegmenterConfig, run
+from services.serve import serve
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -80,16 +78,9 @@ def config_from_args(args: argparse.Namespace) -> SegmenterConfig:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, join the bus and serve until SIGINT or SIGTERM."""
-    args = build_parser().parse_args(argv)
-    setup_logging(args.log_level)
-    config = config_from_args(args)
-    stop = stop_event()
-    with open_session(options_from_args(args)) as session:
-        # Started mid-demonstration, it needs the feature service's history: let peers
-        # found through gossip connect before subscribing.
-        wait_for_peers(session)
-        run(session, config, stop)
-    return 0
+    # Started mid-demonstration, it needs the feature service's history: let peers found
+    # through gossip connect before subscribing.
+    return serve(argv, build_parser, config_from_args, run, joined=wait_for_peers)
 
 
 if __name__ == "__main__":

@@ -202,6 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     add_param_arguments(parser)
     add_log_level_argument(parser)
+    cli_flags.normalize(parser)  # the project's help and --version
     return parser
 
 

@@ -21,7 +21,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from protocol import keys
+from protocol import cli_flags, keys
 from protocol.errors import ApprenticeError
 from protocol.messages import RenameBehavior
 from protocol.session import (
@@ -116,6 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     rename.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for a reply")
     add_zenoh_arguments(rename)
+    cli_flags.normalize(parser)  # the project's help and --version, on every subcommand
     return parser
 
 

@@ -17,6 +17,7 @@ import random
 from collections.abc import Sequence
 from pathlib import Path
 
+from protocol import cli_flags
 from protocol.errors import ApprenticeError
 from protocol.session import stop_event
 from services.logs import add_log_level_argument, setup_logging
@@ -53,6 +54,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--method", default=None, help="segmentation method (default: its)")
     add_log_level_argument(parser, default="WARNING")
+    cli_flags.normalize(parser)  # the project's help and --version
     return parser
 
 
