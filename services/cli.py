@@ -11,6 +11,7 @@ import os
 import sys
 from collections.abc import Sequence
 
+from protocol.cli_flags import version
 from protocol.errors import ApprenticeError
 from services.commands import SUBCOMMANDS
 
@@ -35,8 +36,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Dispatch to a subcommand; errors we expect are printed, not traced back."""
     args = list(sys.argv[1:] if argv is None else argv)
     if args and args[0] == "--version":
-        from protocol.cli_flags import version
-
         print(f"apprentice {version()}")
         return 0
     if not args or args[0] in {"-h", "--help", "help"}:

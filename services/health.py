@@ -75,7 +75,7 @@ def bounded(options: ZenohOptions, timeout: float) -> ZenohOptions:
     return dataclasses.replace(options, extra=extra)
 
 
-def parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``apprentice health``."""
     p = argparse.ArgumentParser(
         prog="apprentice health",
@@ -110,7 +110,7 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Check one service's liveliness; 0 when alive, 1 (with a message) when not."""
-    args = parser().parse_args(list(sys.argv[1:] if argv is None else argv))
+    args = build_parser().parse_args(list(sys.argv[1:] if argv is None else argv))
     setup_logging(args.log_level)
     config = HealthConfig(service=args.service, robot=args.robot, timeout=args.timeout)
     options = options_from_args(args)

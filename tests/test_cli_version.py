@@ -15,7 +15,7 @@ from services.commands import SUBCOMMANDS
 def _subcommands(name: str) -> list[list[str]]:
     """``[name]`` and ``[name, sub]`` for each subcommand the command's parser declares."""
     module = importlib.import_module(SUBCOMMANDS[name][0])
-    build = getattr(module, "build_parser", None) or getattr(module, "parser", None)
+    build = getattr(module, "build_parser", None)
     found = [[name]]
     if build is None:  # a command without a parser builder: its main parses
         return found
@@ -52,7 +52,7 @@ def test_the_dispatcher_prints_the_version() -> None:
 @pytest.mark.parametrize("name", list(SUBCOMMANDS))
 def test_every_command_builds_its_help_with_the_one_formatter(name: str) -> None:
     module = importlib.import_module(SUBCOMMANDS[name][0])
-    build = getattr(module, "build_parser", None) or getattr(module, "parser", None)
+    build = getattr(module, "build_parser", None)
     if build is None:
         pytest.skip(f"{name} builds its parser inside main")
     assert build().formatter_class is cli_flags.HelpFormatter

@@ -15,12 +15,12 @@ from protocol import keys
 from protocol.errors import ApprenticeError
 from protocol.messages import DemoCommand
 from protocol.session import ZenohOptions, open_session, request
-from services.features.cli import config_from_args, parser
+from services.features.cli import build_parser, config_from_args
 from services.features.service import FeaturesConfig
 
 
 def config(*argv: str) -> FeaturesConfig:
-    return config_from_args(parser().parse_args(list(argv)))
+    return config_from_args(build_parser().parse_args(list(argv)))
 
 
 def test_flags_become_a_typed_config(tmp_path: Path) -> None:
@@ -50,7 +50,7 @@ def test_bad_flags_are_refused_with_what_was_expected(argv: list[str], message: 
 
 
 def test_help_names_every_flag_and_default() -> None:
-    text = parser().format_help()
+    text = build_parser().format_help()
     for flag in ("--robot", "--rate", "--select", "--log-dir", "--connect", "--no-multicast"):
         assert flag in text
     assert "default: r1" in text and "default: 10.0" in text and "object.<color>.<n>" in text

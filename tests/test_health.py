@@ -101,7 +101,7 @@ def test_any_robot_matches_per_robot_and_wildcard_tokens(
 
 def test_bad_arguments_are_refused() -> None:
     with pytest.raises(SystemExit):
-        health.parser().parse_args(["--service", "toaster"])
+        health.build_parser().parse_args(["--service", "toaster"])
     with pytest.raises(ApprenticeError, match="invalid robot id"):
         health.HealthConfig(service="robot", robot="R 1")
     with pytest.raises(ApprenticeError, match="--timeout"):

@@ -24,7 +24,7 @@ from protocol.errors import ApprenticeError
 from protocol.messages import FeatureFrame, FeatureSpec, Point, Scan, WaypointsCommand
 from services.mirror import outputs
 from services.mirror.blueprint import build_blueprint
-from services.mirror.cli import config_from_args, parser
+from services.mirror.cli import build_parser, config_from_args
 from services.mirror.core import Mirror
 from services.mirror.outputs import OutputConfig, Recording, open_recording
 from services.mirror.readback import latest, read_rrd
@@ -125,9 +125,9 @@ def test_the_flags_choose_the_cap_and_bad_values_say_what_was_expected(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     args = ["--save", str(tmp_path / "a.rrd"), "--record-max-mb", "2.5", "--record-keep", "4"]
-    config = config_from_args(parser().parse_args(args))
+    config = config_from_args(build_parser().parse_args(args))
     assert (config.outputs.max_mb, config.outputs.keep) == (2.5, 4)
-    default = config_from_args(parser().parse_args(["--save", str(tmp_path / "a.rrd")]))
+    default = config_from_args(build_parser().parse_args(["--save", str(tmp_path / "a.rrd")]))
     assert (default.outputs.max_mb, default.outputs.keep) == (64.0, 8)
     for flag, value, said in (
         ("--record-max-mb", "-1", "expected a size in MB >= 0"),
@@ -135,7 +135,7 @@ def test_the_flags_choose_the_cap_and_bad_values_say_what_was_expected(
         ("--record-keep", "0", "expected 1 or more files, got 0"),
     ):
         with pytest.raises(SystemExit):
-            parser().parse_args(["--save", str(tmp_path / "a.rrd"), flag, value])
+            build_parser().parse_args(["--save", str(tmp_path / "a.rrd"), flag, value])
         assert said in capsys.readouterr().err
     with pytest.raises(ApprenticeError, match="--record-keep expects 1 or more"):
         OutputConfig(save=tmp_path / "a.rrd", keep=0).check()

@@ -31,7 +31,7 @@ from test_up_support import (
 
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions
-from services.launch.up import UpConfig, banner, parser
+from services.launch.up import UpConfig, banner, build_parser
 
 APPRENTICE = [sys.executable, "-m", "services.cli"]
 
@@ -95,7 +95,7 @@ def test_the_segmentation_flags_reach_the_segmenter() -> None:
     from services.segmenter.params import params_from_args
 
     def segmenter(*flags: str) -> list[str]:
-        return config_from_args(parser().parse_args(list(flags))).service_argv("segmenter", 0)
+        return config_from_args(build_parser().parse_args(list(flags))).service_argv("segmenter", 0)
 
     argv = segmenter("--method", "paper", "--window", "7")
     assert argv[argv.index("--method") + 1] == "paper"
@@ -104,7 +104,7 @@ def test_the_segmentation_flags_reach_the_segmenter() -> None:
     from services.segmenter.cli import build_parser
 
     child = build_parser().parse_args(argv[1:])
-    asked = parser().parse_args(["--method", "paper", "--window", "7"])
+    asked = build_parser().parse_args(["--method", "paper", "--window", "7"])
     assert params_from_args(child) == params_from_args(asked)
     default = segmenter()
     from services.segmenter import methods
@@ -147,7 +147,7 @@ def test_bad_options_are_refused_saying_what_was_expected(
 
 def test_an_unknown_world_is_refused_listing_the_worlds() -> None:
     with pytest.raises(SystemExit):
-        parser().parse_args(["--world", "moon"])
+        build_parser().parse_args(["--world", "moon"])
     run = subprocess.run(
         [*APPRENTICE, "up", "--world", "moon"], capture_output=True, text=True, timeout=60
     )

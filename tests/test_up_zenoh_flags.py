@@ -17,11 +17,11 @@ from conftest import free_port
 
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, open_session, zenoh_config
-from services.launch.up import UpConfig, config_from_args, parser, router_options
+from services.launch.up import UpConfig, build_parser, config_from_args, router_options
 
 
 def up_config(argv: list[str]) -> UpConfig:
-    return config_from_args(parser().parse_args(argv))
+    return config_from_args(build_parser().parse_args(argv))
 
 
 def test_short_and_long_zenoh_flags_reach_the_router_config(tmp_path: Path) -> None:
@@ -57,7 +57,7 @@ def test_a_bad_connect_endpoint_or_a_missing_file_is_a_clear_error(tmp_path: Pat
     with pytest.raises(ApprenticeError, match="does not exist"):
         zenoh_config(router_options(config))
     with pytest.raises(SystemExit):  # up hosts the bus: no --mode
-        parser().parse_args(["-m", "client"])
+        build_parser().parse_args(["-m", "client"])
 
 
 def test_ups_router_joins_another_router() -> None:

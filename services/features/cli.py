@@ -22,7 +22,7 @@ MAX_RATE = 10.0
 _OBJECT_NAME_RE = re.compile(r"^object\.[a-z0-9_.-]+$")
 
 
-def parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``apprentice features``."""
     static = ", ".join(feature.name for feature in STATIC_FEATURES)
     p = argparse.ArgumentParser(
@@ -108,4 +108,4 @@ def config_from_args(args: argparse.Namespace) -> FeaturesConfig:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, open the Zenoh session and serve features until SIGINT/SIGTERM."""
-    return serve(argv, parser, config_from_args, run)
+    return serve(argv, build_parser, config_from_args, run)

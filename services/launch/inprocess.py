@@ -28,12 +28,12 @@ def prepare(name: str, argv: Sequence[str]) -> tuple[ZenohOptions, RunFn]:
     if name not in SUBCOMMANDS:
         raise ApprenticeError(f"unknown service {name!r}: expected one of {', '.join(SUBCOMMANDS)}")
     module = importlib.import_module(SUBCOMMANDS[name][0])
-    make_parser = getattr(module, "build_parser", None) or getattr(module, "parser", None)
+    make_parser = getattr(module, "build_parser", None)
     config_from_args = getattr(module, "config_from_args", None)
     run = getattr(module, "run", None)
     if make_parser is None or config_from_args is None or run is None:
         raise ApprenticeError(
-            f"{module.__name__} cannot run in-process: expected build_parser() (or parser()), "
+            f"{module.__name__} cannot run in-process: expected build_parser(), "
             "config_from_args(args) and run(session, config, stop) (CONTRIBUTING.md)"
         )
     args: argparse.Namespace = make_parser().parse_args(list(argv))

@@ -22,6 +22,7 @@ from typing import Literal
 
 from protocol import keys
 from protocol.errors import ApprenticeError
+from services.segmenter.params import as_argv, params_from_args
 
 #: The services of one stack, in start order (the robot first: the others ask it for its map).
 SERVICES = ("robot", "features", "segmenter", "mirror")
@@ -108,6 +109,4 @@ def segmenter_flags(args: argparse.Namespace) -> tuple[str, ...]:
     :class:`ApprenticeError` saying what was expected. The segmenter then runs exactly the
     method and parameters that were asked for.
     """
-    from services.segmenter.params import as_argv, params_from_args
-
     return tuple(as_argv(params_from_args(args)))

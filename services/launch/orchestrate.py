@@ -26,7 +26,7 @@ import zenoh
 
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, open_session
-from services.launch import launcher
+from services.launch import inprocess, launcher
 
 log = logging.getLogger("apprentice.demo")
 
@@ -149,8 +149,6 @@ def _start_process(running: Running, name: str, argv: list[str], log_dir: Path) 
 
 
 def _start_thread(running: Running, name: str, argv: list[str]) -> None:
-    from services.launch import inprocess
-
     stop = threading.Event()
     session_opts, run = inprocess.prepare(name, argv)
     # No basicConfig runs for a thread: give the service's logger the level its flag asks.

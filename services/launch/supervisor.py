@@ -33,7 +33,8 @@ log = logging.getLogger("apprentice.up")
 
 #: argv of the child for its n-th start (0 for the first), so a restart can differ (a new file).
 ArgvFactory = Callable[[int], Sequence[str]]
-Output = Callable[[str, str], None]
+#: Where a child's output goes, line by line: ``write(service, line)``.
+LineSink = Callable[[str, str], None]
 
 # Runs before the child's real program: ask the kernel for SIGTERM when the parent dies,
 # check the parent did not die already, then become the real program (same pid).
@@ -96,7 +97,7 @@ class Supervisor:
 
     specs: Sequence[ChildSpec]
     policy: RestartPolicy = field(default_factory=RestartPolicy)
-    output: Output | None = None
+    output: LineSink | None = None
     failed: str | None = None
     _children: list[_Child] = field(default_factory=list)
 

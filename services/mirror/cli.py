@@ -81,7 +81,7 @@ def _files(text: str) -> int:
     return value
 
 
-def parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``apprentice mirror``."""
     p = argparse.ArgumentParser(
         prog="apprentice mirror",
@@ -185,4 +185,4 @@ def config_from_args(args: argparse.Namespace) -> MirrorConfig:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the mirror until SIGINT or SIGTERM; 0 on a clean stop."""
-    return serve(argv, parser, config_from_args, run)
+    return serve(argv, build_parser, config_from_args, run)

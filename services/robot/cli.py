@@ -18,7 +18,7 @@ from sim.sensors import CameraNoise
 from sim.worlds import WORLDS
 
 
-def parser() -> argparse.ArgumentParser:
+def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``apprentice robot``."""
     p = argparse.ArgumentParser(
         prog="apprentice robot",
@@ -174,4 +174,4 @@ def run(session: Any, config: RobotConfig, stop: Any) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Parse ``argv``, open the session and run the robot until SIGINT/SIGTERM."""
-    return serve(argv, parser, config_from_args, run)
+    return serve(argv, build_parser, config_from_args, run)

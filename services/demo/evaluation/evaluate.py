@@ -49,7 +49,7 @@ Runner = Callable[[Sequence[FeatureSpec], Sequence[FeatureFrame]], Found]
 
 
 @dataclass(frozen=True)
-class Method:
+class Contender:
     """A named way of segmenting a log: a segmentation method or a baseline."""
 
     name: str
@@ -72,7 +72,7 @@ class MethodScore:
 
 
 @dataclass
-class Outcome:
+class RunReport:
     """Everything the report of one recorded demonstration says."""
 
     scenario: Scenario
@@ -195,7 +195,7 @@ def warm_up() -> threading.Thread:
     return thread
 
 
-def all_methods(names: Sequence[str] | None = None) -> list[Method]:
+def all_methods(names: Sequence[str] | None = None) -> list[Contender]:
     """The methods to compare, in report order: segmentation methods, then baselines.
 
     ``names`` picks a subset (by name, methods or baselines; unknown names are an error
@@ -203,7 +203,7 @@ def all_methods(names: Sequence[str] | None = None) -> list[Method]:
     """
     default = default_method()
     out = [
-        Method(
+        Contender(
             name,
             _segmenter_runner(params_for(name)),
             "default" if name == default else "segmenter method",
@@ -212,7 +212,7 @@ def all_methods(names: Sequence[str] | None = None) -> list[Method]:
     ]
     for name, baseline in baseline_registry().items():
         note = str(getattr(baseline, "rule", "") or "baseline")
-        out.append(Method(name, _baseline_runner(baseline), note, baseline=True))
+        out.append(Contender(name, _baseline_runner(baseline), note, baseline=True))
     if names is None:
         return out
     known = {m.name: m for m in out}
@@ -238,7 +238,7 @@ def score_log(
     frames: Sequence[FeatureFrame],
     truth: Sequence[TruthEvent],
     margin: float,
-    methods: Sequence[Method],
+    methods: Sequence[Contender],
 ) -> tuple[list[MethodScore], dict[str, Found]]:
     """Run every method on one log and score it against ``truth``."""
     boundaries = [e.t for e in truth if not e.dont_care]
@@ -266,8 +266,8 @@ def evaluate(
     wall_seconds: float,
     command: str,
     live_method: str,
-    methods: Sequence[Method] | None = None,
-) -> Outcome:
+    methods: Sequence[Contender] | None = None,
+) -> RunReport:
     """Score the written log with every method; check the live method offline == online."""
     log = read_log(log_path)
     frames = list(log.frames)
@@ -281,7 +281,7 @@ def evaluate(
         )
     chosen = list(methods) if methods is not None else all_methods()
     if live_method not in [m.name for m in chosen]:
-        chosen.insert(0, Method(live_method, _segmenter_runner(params), "live method"))
+        chosen.insert(0, Contender(live_method, _segmenter_runner(params), "live method"))
     scores, found_by = score_log(log.header, frames, run.truth, margin, chosen)
     offline = found_by[live_method]
     same = len(offline.times) == len(live) and all(
@@ -289,7 +289,7 @@ def evaluate(
     )
     if not same:
         warnings.append(f"offline boundaries {offline.times} differ from the live ones {live}")
-    return Outcome(
+    return RunReport(
         scenario=scenario,
         run=run,
         header=log.header,

@@ -18,6 +18,7 @@ matplotlib.use("Agg")  # headless: no display on this machine or in CI
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.axes import Axes
 
 from protocol.messages import FeatureFrame, FeatureSpec, WorldMap
 
@@ -35,16 +36,8 @@ def pose_at(path: Sequence[PathSample], t: float) -> tuple[float, float]:
     return float(np.interp(t, times, xs)), float(np.interp(t, times, ys))
 
 
-def path_figure(
-    out: Path,
-    world_map: WorldMap,
-    path: Sequence[PathSample],
-    boundaries: Sequence[float],
-    truth: Sequence[float],
-    title: str,
-) -> Path:
-    """Draw the map, the path and the numbered boundaries; write ``out`` and return it."""
-    fig, ax = plt.subplots(figsize=(7, 7))
+def _draw_map(ax: Axes, world_map: WorldMap) -> None:
+    """The walls, obstacles and boxes of ``world_map`` on ``ax``."""
     for wall in world_map.walls:
         ax.plot(
             [wall.x1, wall.x2],
@@ -68,6 +61,19 @@ def path_figure(
             fontsize=8,
             color=_color(obj.color),
         )
+
+
+def path_figure(
+    out: Path,
+    world_map: WorldMap,
+    path: Sequence[PathSample],
+    boundaries: Sequence[float],
+    truth: Sequence[float],
+    title: str,
+) -> Path:
+    """Draw the map, the path and the numbered boundaries; write ``out`` and return it."""
+    fig, ax = plt.subplots(figsize=(7, 7))
+    _draw_map(ax, world_map)
     if path:
         ax.plot(
             [p[1] for p in path],

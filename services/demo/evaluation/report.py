@@ -6,12 +6,13 @@ import json
 from collections.abc import Sequence
 from pathlib import Path
 
-from protocol.messages import to_builtins
+from protocol.messages import Boundary, to_builtins
 from services.demo.evaluation import baselines
-from services.demo.evaluation.evaluate import MethodScore, Outcome, median, percentile
+from services.demo.evaluation.evaluate import MethodScore, RunReport, median, percentile
+from services.demo.truth import TruthEvent
 
 
-def truth_json(outcome: Outcome) -> dict[str, object]:
+def truth_json(outcome: RunReport) -> dict[str, object]:
     """The ground truth of one run as plain data (what ``ground_truth.json`` holds)."""
     run = outcome.run
     log = Path(run.log_path).name if run.log_path else None
@@ -41,7 +42,7 @@ def truth_json(outcome: Outcome) -> dict[str, object]:
     }
 
 
-def write_json(outcome: Outcome, out_dir: Path) -> list[Path]:
+def write_json(outcome: RunReport, out_dir: Path) -> list[Path]:
     """``boundaries.json`` (live, offline, every method) and ``ground_truth.json``."""
     run = outcome.run
     boundaries = {
@@ -75,7 +76,7 @@ def _table(header: Sequence[str], rows: Sequence[Sequence[object]]) -> list[str]
     return lines
 
 
-def scenario_markdown(outcome: Outcome) -> str:
+def scenario_markdown(outcome: RunReport) -> str:
     """The text of one scenario's ``report.md``."""
     sc, run, m = outcome.scenario, outcome.run, outcome.margin
     live = outcome.method(outcome.live_method).score
@@ -96,37 +97,11 @@ def scenario_markdown(outcome: Outcome) -> str:
         "A boundary is a change of label; an event that keeps the label is a don't-care "
         f"(a boundary found within ±{m:g} s of it is neither a hit nor a false positive).",
         "",
-        *_table(
-            ["#", "t (s)", "from", "to", "trigger", "kind"],
-            [
-                (
-                    i,
-                    f"{e.t:.2f}",
-                    e.before,
-                    e.after,
-                    e.trigger,
-                    "don't-care" if e.dont_care else "boundary",
-                )
-                for i, e in enumerate(run.truth, 1)
-            ],
-        ),
+        *_truth_table(run.truth),
         "",
         f"## Boundaries found live ({outcome.live_method})",
         "",
-        *_table(
-            ["#", "t (s)", "features", "quorum", "score", "matches truth at"],
-            [
-                (
-                    b.index,
-                    f"{b.t:.2f}",
-                    ", ".join(b.features),
-                    b.quorum,
-                    f"{b.score:.2f}",
-                    f"{matched[b.t]:.2f}" if b.t in matched else "— (false positive)",
-                )
-                for b in run.boundaries
-            ],
-        ),
+        *_live_table(run.boundaries, matched),
         "",
         f"## Scores within ±{m:g} s (don't-cares excluded)",
         "",
@@ -158,6 +133,34 @@ def scenario_markdown(outcome: Outcome) -> str:
     if outcome.warnings:
         lines += ["", "## Warnings", "", *(f"- {w}" for w in outcome.warnings)]
     return "\n".join(lines) + "\n"
+
+
+def _truth_table(truth: Sequence[TruthEvent]) -> list[str]:
+    kinds = {True: "don't-care", False: "boundary"}
+    return _table(
+        ["#", "t (s)", "from", "to", "trigger", "kind"],
+        [
+            (i, f"{e.t:.2f}", e.before, e.after, e.trigger, kinds[e.dont_care])
+            for i, e in enumerate(truth, 1)
+        ],
+    )
+
+
+def _live_table(boundaries: Sequence[Boundary], matched: dict[float, float]) -> list[str]:
+    return _table(
+        ["#", "t (s)", "features", "quorum", "score", "matches truth at"],
+        [
+            (
+                b.index,
+                f"{b.t:.2f}",
+                ", ".join(b.features),
+                b.quorum,
+                f"{b.score:.2f}",
+                f"{matched[b.t]:.2f}" if b.t in matched else "— (false positive)",
+            )
+            for b in boundaries
+        ],
+    )
 
 
 def score_table(methods: Sequence[MethodScore], live: str) -> list[str]:
@@ -196,7 +199,7 @@ def baselines_rule() -> str:
     return str(getattr(baselines, "RULE", "see services/demo/baselines.py"))
 
 
-def summary_markdown(outcomes: Sequence[Outcome], wall_seconds: float, command: str) -> str:
+def summary_markdown(outcomes: Sequence[RunReport], wall_seconds: float, command: str) -> str:
     """The text of ``summary.md``: one row per scenario, mean F1 per method."""
     methods = [m.method for m in outcomes[0].methods] if outcomes else []
     live = outcomes[0].live_method if outcomes else "paper"

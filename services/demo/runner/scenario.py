@@ -17,7 +17,7 @@ from protocol.errors import ApprenticeError
 from services.demo.config import DemoConfig
 from services.demo.evaluation import evaluate as evaluation
 from services.demo.evaluation import figures, report
-from services.demo.evaluation.evaluate import Method, Outcome
+from services.demo.evaluation.evaluate import Contender, RunReport
 from services.demo.runner.script import scenario_places
 from services.demo.runner.teacher import Progress, TeacherConfig, run_teacher
 from services.demo.scenario import builtin, schema
@@ -75,9 +75,9 @@ def run_scenario(
     out_dir: Path,
     seed: int,
     stop: threading.Event,
-    methods: Sequence[Method] | None = None,
+    methods: Sequence[Contender] | None = None,
     quiet: bool = False,
-) -> Outcome:
+) -> RunReport:
     """Run one scenario with one seed end to end and write its folder; return the outcome."""
     started = time.monotonic()
     launch = orchestrate.DemoRun(
@@ -123,25 +123,7 @@ def run_scenario(
         methods=methods,
     )
     if config.figures:
-        title = f"{scenario.name}: {scenario.world} (seed {seed}, live: {outcome.live_method})"
-        figures.path_figure(
-            out_dir / "path.png",
-            result.world_map,
-            result.path,
-            outcome.live_times,
-            outcome.truth_times,
-            title,
-        )
-        figures.features_figure(
-            out_dir / "features.png",
-            list(outcome.header.features),
-            outcome.frames,
-            outcome.candidates,
-            outcome.live_times,
-            outcome.truth_times,
-            config.margin,
-            title,
-        )
+        _draw(outcome, out_dir, config.margin)
     report.write_json(outcome, out_dir)
     (out_dir / "report.md").write_text(report.scenario_markdown(outcome))
     live = outcome.method(outcome.live_method).score
@@ -162,6 +144,30 @@ def run_scenario(
     return outcome
 
 
+def _draw(outcome: RunReport, out_dir: Path, margin: float) -> None:
+    """``path.png`` and ``features.png`` of one run."""
+    run, scenario = outcome.run, outcome.scenario
+    title = f"{scenario.name}: {scenario.world} (seed {outcome.seed}, live: {outcome.live_method})"
+    figures.path_figure(
+        out_dir / "path.png",
+        run.world_map,
+        run.path,
+        outcome.live_times,
+        outcome.truth_times,
+        title,
+    )
+    figures.features_figure(
+        out_dir / "features.png",
+        list(outcome.header.features),
+        outcome.frames,
+        outcome.candidates,
+        outcome.live_times,
+        outcome.truth_times,
+        margin,
+        title,
+    )
+
+
 def chosen_scenarios(config: DemoConfig) -> list[Scenario]:
     """The scenarios a (non-suite) run drives: the files given, or built-ins by name."""
     if config.files:
@@ -174,7 +180,7 @@ def chosen_scenarios(config: DemoConfig) -> list[Scenario]:
     return [builtin.get(name) for name in config.scenarios]
 
 
-def run(config: DemoConfig, stop: threading.Event) -> list[Outcome]:
+def run(config: DemoConfig, stop: threading.Event) -> list[RunReport]:
     """Run every chosen scenario once (seed ``config.seed``); for several, write ``summary.md``."""
     started = time.monotonic()
     methods = evaluation.all_methods(config.methods) if config.methods else None

@@ -218,7 +218,7 @@ def load_truth(folder: Path) -> tuple[dict[str, Any], list[TruthEvent]]:
 
 
 def score_run(
-    folder: Path, methods: Sequence[evaluation.Method], margin: float | None = None
+    folder: Path, methods: Sequence[evaluation.Contender], margin: float | None = None
 ) -> RunScores:
     """Score one recorded run folder with ``methods`` (no simulation)."""
     data, events = load_truth(folder)

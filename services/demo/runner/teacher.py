@@ -15,7 +15,7 @@ import queue
 import threading
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import zenoh
@@ -36,6 +36,7 @@ from protocol.messages import (
     RobotState,
     SegmentStream,
     WaypointsCommand,
+    WorldMap,
     decode,
 )
 from protocol.session import request
@@ -161,6 +162,26 @@ def _accept(session: zenoh.Session, robot: str, command: str, message: object) -
     return reply.demo
 
 
+@dataclass
+class _Run:
+    """One scripted run in progress: the bus, the truth model, the path, the warnings."""
+
+    session: zenoh.Session
+    scenario: Scenario
+    config: TeacherConfig
+    bus: _Bus
+    truth: Truth
+    demo: str = ""
+    started: DemoStarted | None = None
+    path: list[tuple[float, float, float, float]] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+    def record(self, state: RobotState) -> None:
+        """Add ``state`` to the path and fire the truth triggers it meets."""
+        self.path.append((state.t, state.pose.x, state.pose.y, state.pose.theta))
+        self.truth.feed(state)
+
+
 def run_teacher(
     session: zenoh.Session,
     scenario: Scenario,
@@ -172,141 +193,142 @@ def run_teacher(
 ) -> TeacherResult:
     """Run ``scenario`` against the services on ``session``'s bus and return what happened."""
     scenario.check()
-    stop = stop or threading.Event()
-    robot = config.robot
-    bus = _Bus(session, robot)
-    warnings: list[str] = []
+    bus = _Bus(session, config.robot)
     try:
-        world_map = query_map(session, robot, config.discovery_timeout, check)
-        wait_alive(session, robot, config.services, config.discovery_timeout, check)
+        world_map = query_map(session, config.robot, config.discovery_timeout, check)
+        wait_alive(session, config.robot, config.services, config.discovery_timeout, check)
         first = _first_state(bus, config.discovery_timeout)
-        truth = Truth(scenario, first.tasks_done, places)
-        total = scenario.task_count()
-        demo = start_demo(
-            session,
-            robot,
-            DemoCommand(action="start", features=list(scenario.features), name=scenario.name),
-            config.discovery_timeout,
-        ).demo
-        if not demo:
-            raise ApprenticeError(
-                "the feature service accepted the demonstration but named no demo id"
-            )
-        started = bus.wait_event(DemoStarted, demo, config.discovery_timeout)
-        if not isinstance(started, DemoStarted):
-            raise ApprenticeError(
-                f"no DemoStarted for demo {demo!r} within {config.discovery_timeout:g} s"
-            )
-        first_tasks = _send_script(session, robot, scenario, places)
-        with bus.lock:
-            sent_at = bus.latest
-        if (
-            sent_at is not None
-            and sent_at.tasks_done - truth.base >= first_tasks
-            and len(scenario.script) > 1
-        ):
-            warnings.append(
-                "the robot finished the first command before the whole script was queued "
-                f"(tasks done {sent_at.tasks_done - truth.base} at t={sent_at.t:.2f}): the run "
-                "may not be deterministic"
-            )
-        path: list[tuple[float, float, float, float]] = []
-        deadline = time.monotonic() + config.run_timeout
-        state = first
-        while True:
-            if stop.is_set():
-                raise ApprenticeError("interrupted")
-            if check is not None:
-                check()
-            if time.monotonic() > deadline:
-                raise ApprenticeError(
-                    f"scenario {scenario.name!r} did not finish within {config.run_timeout:g} s "
-                    f"(sim t={state.t:.1f}, tasks {state.tasks_done - truth.base}/{total})"
-                )
-            try:
-                state = bus.states.get(timeout=0.5)
-            except queue.Empty:
-                continue
-            path.append((state.t, state.pose.x, state.pose.y, state.pose.theta))
-            truth.feed(state)
-            if progress is not None:
-                progress(
-                    Progress(
-                        scenario.name,
-                        state.t,
-                        len(bus.boundaries_of(demo)),
-                        state.tasks_done - truth.base,
-                        total,
-                        truth.label,
-                    )
-                )
-            if (
-                state.tasks_done - truth.base >= total
-                and state.tasks_pending == 0
-                and state.nav == "idle"
-            ):
-                break
-        # The robot may still brake for a few ticks after its last task: stop the
-        # demonstration only once sim time has stopped advancing, so the last frame is the
-        # same in every run (a max-speed robot with no work does not tick).
-        quiet_since = time.monotonic()
-        while time.monotonic() - quiet_since < 0.5:
-            try:
-                later = bus.states.get(timeout=0.1)
-            except queue.Empty:
-                continue
-            if later.t > state.t:
-                state = later
-                path.append((state.t, state.pose.x, state.pose.y, state.pose.theta))
-                truth.feed(state)
-                quiet_since = time.monotonic()
-        if truth.next < len(scenario.parts):
-            warnings.append(
-                f"part {scenario.parts[truth.next].label!r} never began: its trigger did not fire"
-            )
-        _accept(session, robot, "demo", DemoCommand(action="stop"))
-        ended = bus.wait_event(DemoEnded, demo, config.summary_timeout)
-        summary = bus.wait_event(DemoSummary, demo, config.summary_timeout)
-        if not isinstance(ended, DemoEnded):
-            raise ApprenticeError(
-                f"no DemoEnded for demo {demo!r} within {config.summary_timeout:g} s"
-            )
-        if not isinstance(summary, DemoSummary):
-            warnings.append(
-                f"no DemoSummary from the segmenter within {config.summary_timeout:g} s"
-            )
-            summary = None
-        # The summary comes after its boundaries on the same key: they are all in.
-        boundaries = bus.boundaries_of(demo)
-        if summary is not None and [b.index for b in summary.boundaries] != [
-            b.index for b in boundaries
-        ]:
-            warnings.append(
-                f"live boundaries {[b.index for b in boundaries]} differ from the summary's "
-                f"{[b.index for b in summary.boundaries]}; using the summary"
-            )
-            boundaries = list(summary.boundaries)
-        t_end = ended.t
-        spans = [truth.events[i].t for i in range(len(truth.events))]
-        starts = [started.t, *spans]
-        ends = [*spans, t_end]
-        parts = [(scenario.parts[i].label, starts[i], ends[i]) for i in range(len(starts))]
-        return TeacherResult(
-            scenario=scenario.name,
-            demo=demo,
-            t_start=started.t,
-            t_end=t_end,
-            truth=truth.events,
-            parts=parts,
-            path=path,
-            boundaries=boundaries,
-            summary=summary,
-            log_path=ended.log,
-            world_map=world_map,
-            warnings=warnings,
-        )
+        run = _Run(session, scenario, config, bus, Truth(scenario, first.tasks_done, places))
+        _start(run, places)
+        last = _drive(run, first, progress, stop or threading.Event(), check)
+        _settle(run, last)
+        return _finish(run, world_map)
     finally:
         bus.close()
+
+
+def _start(run: _Run, places: Mapping[str, Point]) -> None:
+    """Start the demonstration with the scenario's features and queue the whole script."""
+    scenario, config, robot = run.scenario, run.config, run.config.robot
+    command = DemoCommand(action="start", features=list(scenario.features), name=scenario.name)
+    run.demo = start_demo(run.session, robot, command, config.discovery_timeout).demo or ""
+    if not run.demo:
+        raise ApprenticeError("the feature service accepted the demonstration but named no demo id")
+    started = run.bus.wait_event(DemoStarted, run.demo, config.discovery_timeout)
+    if not isinstance(started, DemoStarted):
+        raise ApprenticeError(
+            f"no DemoStarted for demo {run.demo!r} within {config.discovery_timeout:g} s"
+        )
+    run.started = started
+    first_tasks = _send_script(run.session, robot, scenario, places)
+    with run.bus.lock:
+        sent_at = run.bus.latest
+    done = sent_at.tasks_done - run.truth.base if sent_at is not None else 0
+    if sent_at is not None and done >= first_tasks and len(scenario.script) > 1:
+        run.warnings.append(
+            "the robot finished the first command before the whole script was queued "
+            f"(tasks done {done} at t={sent_at.t:.2f}): the run may not be deterministic"
+        )
+
+
+def _drive(
+    run: _Run,
+    state: RobotState,
+    progress: Callable[[Progress], None] | None,
+    stop: threading.Event,
+    check: Callable[[], None] | None,
+) -> RobotState:
+    """Follow the states until every task is done and the robot idles; the last state."""
+    scenario, truth = run.scenario, run.truth
+    total = scenario.task_count()
+    deadline = time.monotonic() + run.config.run_timeout
+    while True:
+        if stop.is_set():
+            raise ApprenticeError("interrupted")
+        if check is not None:
+            check()
+        if time.monotonic() > deadline:
+            raise ApprenticeError(
+                f"scenario {scenario.name!r} did not finish within {run.config.run_timeout:g} s "
+                f"(sim t={state.t:.1f}, tasks {state.tasks_done - truth.base}/{total})"
+            )
+        try:
+            state = run.bus.states.get(timeout=0.5)
+        except queue.Empty:
+            continue
+        run.record(state)
+        done = state.tasks_done - truth.base
+        if progress is not None:
+            boundaries = len(run.bus.boundaries_of(run.demo))
+            progress(Progress(scenario.name, state.t, boundaries, done, total, truth.label))
+        if done >= total and state.tasks_pending == 0 and state.nav == "idle":
+            return state
+
+
+def _settle(run: _Run, state: RobotState) -> None:
+    """Follow the states until sim time stops advancing.
+
+    The robot may still brake for a few ticks after its last task: the demonstration
+    stops only once sim time has stood still, so the last frame is the same in every run
+    (a max-speed robot with no work does not tick).
+    """
+    quiet_since = time.monotonic()
+    while time.monotonic() - quiet_since < 0.5:
+        try:
+            later = run.bus.states.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        if later.t > state.t:
+            state = later
+            run.record(state)
+            quiet_since = time.monotonic()
+
+
+def _finish(run: _Run, world_map: WorldMap) -> TeacherResult:
+    """Stop the demonstration and collect its end, summary and boundaries."""
+    scenario, config, truth, demo = run.scenario, run.config, run.truth, run.demo
+    if truth.next < len(scenario.parts):
+        run.warnings.append(
+            f"part {scenario.parts[truth.next].label!r} never began: its trigger did not fire"
+        )
+    _accept(run.session, config.robot, "demo", DemoCommand(action="stop"))
+    ended = run.bus.wait_event(DemoEnded, demo, config.summary_timeout)
+    summary = run.bus.wait_event(DemoSummary, demo, config.summary_timeout)
+    if not isinstance(ended, DemoEnded):
+        raise ApprenticeError(f"no DemoEnded for demo {demo!r} within {config.summary_timeout:g} s")
+    if not isinstance(summary, DemoSummary):
+        run.warnings.append(
+            f"no DemoSummary from the segmenter within {config.summary_timeout:g} s"
+        )
+        summary = None
+    # The summary comes after its boundaries on the same key: they are all in.
+    boundaries = run.bus.boundaries_of(demo)
+    if summary is not None and [b.index for b in summary.boundaries] != [
+        b.index for b in boundaries
+    ]:
+        run.warnings.append(
+            f"live boundaries {[b.index for b in boundaries]} differ from the summary's "
+            f"{[b.index for b in summary.boundaries]}; using the summary"
+        )
+        boundaries = list(summary.boundaries)
+    assert run.started is not None  # set by _start
+    changes = [event.t for event in truth.events]
+    starts, ends = [run.started.t, *changes], [*changes, ended.t]
+    parts = [(scenario.parts[i].label, starts[i], ends[i]) for i in range(len(starts))]
+    return TeacherResult(
+        scenario=scenario.name,
+        demo=demo,
+        t_start=run.started.t,
+        t_end=ended.t,
+        truth=truth.events,
+        parts=parts,
+        path=run.path,
+        boundaries=boundaries,
+        summary=summary,
+        log_path=ended.log,
+        world_map=world_map,
+        warnings=run.warnings,
+    )
 
 
 def _first_state(bus: _Bus, timeout: float) -> RobotState:

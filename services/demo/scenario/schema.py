@@ -84,6 +84,7 @@ from services.demo.scenario.model import (
     Where,
 )
 from services.demo.scenario.shipped import PAPER, builtin_path
+from services.features.registry import STATIC_FEATURES, object_feature_name
 
 Speed = Annotated[float, Meta(gt=0.0, le=1.2)]
 Probability = Annotated[float, Meta(ge=0.0, lt=1.0)]
@@ -296,8 +297,6 @@ def _convert(spec: ScenarioSpec, path: Path, where: str) -> Scenario:
 
 
 def _check_features(spec: ScenarioSpec, world: WorldLayout, where: str) -> None:
-    from services.features.registry import STATIC_FEATURES, object_feature_name
-
     valid = [f.name for f in STATIC_FEATURES] + [
         object_feature_name(o.object_id) for o in world.objects
     ]
