@@ -231,14 +231,7 @@ def score_run(
     scores, _ = evaluation.score_log(
         feature_log.header, list(feature_log.frames), events, use_margin, methods
     )
-    run = RunScores(
-        scenario=data["scenario"],
-        world=data["world"],
-        seed=int(data["seed"]),
-        truth=sum(not e.dont_care for e in events),
-        dont_care=sum(e.dont_care for e in events),
-        methods=scores,
-    )
+    run = _run_scores(data, events, scores)
     (folder / "scores.json").write_text(json.dumps(_scores_json(run, use_margin), indent=2) + "\n")
     return run
 
@@ -265,10 +258,17 @@ def load_scores(folder: Path) -> RunScores:
         methods.append(
             MethodScore(name, list(m["times"]), sc, "", list(m["delays"]), bool(m["baseline"]))
         )
+    return _run_scores(data, events, methods)
+
+
+def _run_scores(
+    truth: dict[str, Any], events: Sequence[TruthEvent], methods: list[MethodScore]
+) -> RunScores:
+    """The scores of the run whose ``ground_truth.json`` is ``truth``."""
     return RunScores(
-        scenario=data["scenario"],
-        world=data["world"],
-        seed=int(data["seed"]),
+        scenario=truth["scenario"],
+        world=truth["world"],
+        seed=int(truth["seed"]),
         truth=sum(not e.dont_care for e in events),
         dont_care=sum(e.dont_care for e in events),
         methods=methods,

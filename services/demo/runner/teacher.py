@@ -96,11 +96,18 @@ class _Bus:
             ),
         ]
 
-    def _on_state(self, sample: zenoh.Sample) -> None:
+    @staticmethod
+    def _decoded(sample: zenoh.Sample, kind: Any, what: str) -> Any | None:
+        """The message in ``sample``, or None (logged) when it does not decode as ``kind``."""
         try:
-            state = decode(sample.payload.to_bytes(), RobotState)
+            return decode(sample.payload.to_bytes(), kind)
         except ProtocolError as exc:
-            log.warning("dropped a state on %s: %s", sample.key_expr, exc)
+            log.warning("dropped %s on %s: %s", what, sample.key_expr, exc)
+            return None
+
+    def _on_state(self, sample: zenoh.Sample) -> None:
+        state = self._decoded(sample, RobotState, "a state")
+        if state is None:
             return
         with self.lock:
             self.latest = state
@@ -108,10 +115,8 @@ class _Bus:
 
     def _on_boundary(self, sample: zenoh.Sample) -> None:
         # Boundaries, then the demonstration's summary, in band on one key.
-        try:
-            message = decode(sample.payload.to_bytes(), SegmentStream)
-        except ProtocolError as exc:
-            log.warning("dropped a message on %s: %s", sample.key_expr, exc)
+        message = self._decoded(sample, SegmentStream, "a message")
+        if message is None:
             return
         with self.changed:
             if isinstance(message, Boundary):
@@ -121,10 +126,8 @@ class _Bus:
             self.changed.notify_all()
 
     def _on_demo(self, sample: zenoh.Sample) -> None:
-        try:
-            event = decode(sample.payload.to_bytes(), DemoEvent)
-        except ProtocolError as exc:
-            log.warning("dropped a demo event on %s: %s", sample.key_expr, exc)
+        event = self._decoded(sample, DemoEvent, "a demo event")
+        if event is None:
             return
         with self.changed:
             self.events.append(event)

@@ -58,7 +58,6 @@ from __future__ import annotations
 
 import math
 import re
-import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
@@ -83,7 +82,7 @@ from services.demo.scenario.model import (
     Wait,
     Where,
 )
-from services.demo.scenario.shipped import PAPER, builtin_path
+from services.demo.scenario.reading import ScenarioError, read_merged
 from services.features.registry import STATIC_FEATURES, object_feature_name
 
 Speed = Annotated[float, Meta(gt=0.0, le=1.2)]
@@ -173,64 +172,16 @@ class ScenarioSpec(Struct, forbid_unknown_fields=True, frozen=True):
     places: dict[str, tuple[float, float]] = {}
 
 
-class ScenarioError(ApprenticeError):
-    """A scenario file that cannot be read or does not fit the schema."""
-
-
 def load(path: Path | str) -> Scenario:
     """Read, validate and convert the scenario file ``path``; errors name the field."""
     path = Path(path)
-    raw = _read_merged(path, seen=())
+    raw = read_merged(path)
     where = f"scenario {path.name}"
     try:
         spec = msgspec.convert(raw, ScenarioSpec)
     except msgspec.ValidationError as exc:
         raise ScenarioError(f"{where}: {_field_error(str(exc))}") from None
     return _convert(spec, path, where)
-
-
-def _read(path: Path) -> dict[str, Any]:
-    try:
-        with path.open("rb") as handle:
-            return tomllib.load(handle)
-    except FileNotFoundError:
-        raise ScenarioError(f"scenario file {path} does not exist") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(f"scenario {path.name}: not valid TOML: {exc}") from None
-
-
-def _read_merged(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
-    """The file's table, merged over its ``base`` (recursively); ``name`` is never inherited."""
-    raw = _read(path)
-    base = raw.pop("base", None)
-    if base is None:
-        return raw
-    if not isinstance(base, str):
-        raise ScenarioError(
-            f"scenario {path.name}: base: expected a built-in name or a file path, got {base!r}"
-        )
-    base_path = builtin_path(base) if base in PAPER else (path.parent / base)
-    if base_path.resolve() in seen or base_path.resolve() == path.resolve():
-        raise ScenarioError(f"scenario {path.name}: base: {base!r} includes itself")
-    if not base_path.exists():
-        raise ScenarioError(
-            f"scenario {path.name}: base: {base!r} is neither a built-in "
-            f"({', '.join(PAPER)}) nor a file next to this one"
-        )
-    parent = _read_merged(base_path, (*seen, path.resolve()))
-    parent.pop("name", None)
-    return _merge(parent, raw)
-
-
-def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
-    """``over`` on top of ``base``: tables merge key by key, anything else is replaced."""
-    out = dict(base)
-    for key, value in over.items():
-        if isinstance(value, dict) and isinstance(out.get(key), dict):
-            out[key] = _merge(out[key], value)
-        else:
-            out[key] = value
-    return out
 
 
 _AT = re.compile(r"^(?P<msg>.*?)(?: - at `\$(?P<path>[^`]*)`)?$", re.S)
