@@ -11,16 +11,35 @@ from protocol.errors import ApprenticeError
 from protocol.featurelog import read_log
 from services.demo.cli import parse
 from services.demo.config import DemoConfig
-from services.demo.runner.scenario import run, segmenter_flags
+from services.demo.runner.scenario import run
+from services.launch.launcher import segmenter_flags
+from services.segmenter import methods
+from services.segmenter.cli import build_parser
+from services.segmenter.params import params_from_args
 
 
 def test_flag_selects_the_option_and_the_segmenter_flags() -> None:
-    assert parse(["zigzag"]).option is None and segmenter_flags(None) == ()
-    assert parse(["zigzag", "--step-floor"]).option == "step-floor"
-    assert segmenter_flags("step-floor") == ("--method", "step-floor")
-    assert segmenter_flags("paper") == ("--method", "paper")
-    with pytest.raises(ApprenticeError, match=r"expected one of .*step-floor"):
-        segmenter_flags("nope")
+    assert parse(["zigzag"]).live_method == methods.DEFAULT
+    assert parse(["zigzag", "--step-floor"]).live_method == "step-floor"
+    assert parse(["zigzag", "--method", "paper"]).live_params == methods.get("paper").params
+    with pytest.raises(SystemExit):  # an unknown method is a usage error
+        parse(["zigzag", "--method", "nope"])
+
+
+def test_demo_takes_the_parameter_flags_that_up_and_segment_take() -> None:
+    config = parse(["zigzag", "--method", "paper", "--window", "7", "--min-agree", "1"])
+    assert config.live_params.window == 7 and config.live_params.min_agree == 1
+    assert config.live_method == "paper (custom)"
+    with pytest.raises(SystemExit):  # a parameter out of range, as for up and segment
+        parse(["zigzag", "--window", "1"])
+
+
+def test_one_function_turns_the_parameters_into_the_segmenters_flags() -> None:
+    params = parse(["zigzag", "--step-floor", "--tolerance", "3"]).live_params
+    argv = list(segmenter_flags(params))
+    assert params_from_args(build_parser().parse_args(argv)) == params
+    with pytest.raises(ApprenticeError):
+        params_from_args(build_parser().parse_args(["--method", "paper", "--window", "0"]))
 
 
 def _visibility_changes(log_file: Path) -> list[tuple[float, tuple[str, ...]]]:
@@ -42,7 +61,7 @@ def test_pick_and_place_live_step_floor_boundaries_are_the_visibility_changes(
         out=tmp_path,
         in_process=True,
         mirror=False,
-        option="step-floor",
+        params=methods.get("step-floor").params,
     )
     (outcome,) = run(config, threading.Event())
     assert outcome.online_equals_offline and not outcome.warnings, outcome.warnings

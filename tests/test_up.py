@@ -101,10 +101,10 @@ def test_the_segmentation_flags_reach_the_segmenter() -> None:
     assert argv[argv.index("--method") + 1] == "paper"
     assert argv[argv.index("--window") + 1] == "7"
     # The child parses them back into exactly the parameters asked for.
-    from services.segmenter.cli import build_parser
+    from services.segmenter.cli import build_parser as segmenter_parser
 
-    child = build_parser().parse_args(argv[1:])
-    asked = build_parser().parse_args(["--method", "paper", "--window", "7"])
+    child = segmenter_parser().parse_args(argv[1:])
+    asked = segmenter_parser().parse_args(["--method", "paper", "--window", "7"])
     assert params_from_args(child) == params_from_args(asked)
     default = segmenter()
     from services.segmenter import methods

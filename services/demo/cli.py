@@ -24,6 +24,7 @@ from services.demo.runner import preview, suite
 from services.demo.runner.scenario import chosen_scenarios, run
 from services.demo.scenario import builtin, shipped
 from services.logs import add_log_level_argument, setup_logging
+from services.segmenter.params import add_param_arguments, params_from_args
 
 log = logging.getLogger("apprentice.demo")
 
@@ -110,18 +111,6 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--robot", default="r1", help="robot id")
     parser.add_argument(
-        "--method",
-        default=None,
-        metavar="NAME",
-        help="segmentation method the live segmenter runs (default: the segmenter's "
-        f"default); one of {', '.join(evaluation.method_names())}",
-    )
-    parser.add_argument(
-        "--step-floor",
-        action="store_true",
-        help="the same as --method step-floor (kept for old command lines)",
-    )
-    parser.add_argument(
         "--methods",
         default=None,
         metavar="A,B",
@@ -139,6 +128,7 @@ def build_parser() -> argparse.ArgumentParser:
         choices=("DEBUG", "INFO", "WARNING", "ERROR"),
         help="log level of the started services (their logs go to OUT/<scenario>/logs)",
     )
+    add_param_arguments(parser)  # --method NAME and its parameters, as up and segment
     add_log_level_argument(parser)
     cli_flags.normalize(parser)  # --robot ID, --version, the project's help style
     return parser
@@ -167,11 +157,7 @@ def parse(argv: Sequence[str]) -> DemoConfig:
         parser.error("--resume goes with --suite")
     if args.rescore is not None and (args.files or args.suite):
         parser.error("--rescore scores a recorded folder: it takes no --scenario or --suite")
-    method = "step-floor" if args.step_floor else args.method
-    if method is not None and method not in evaluation.method_names():
-        parser.error(
-            f"unknown method {method!r}: expected one of {', '.join(evaluation.method_names())}"
-        )
+    params = params_from_args(args, parser)  # the live segmenter's: a method, then overrides
     methods = tuple(m.strip() for m in args.methods.split(",")) if args.methods else None
     if methods is not None:
         try:
@@ -192,7 +178,7 @@ def parse(argv: Sequence[str]) -> DemoConfig:
         robot=args.robot,
         mirror=not args.no_mirror,
         service_log_level=args.service_log_level,
-        option=method,
+        params=params,
         files=tuple(args.files),
         suite=args.suite,
         rescore=args.rescore,

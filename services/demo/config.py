@@ -5,8 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from protocol.messages import SegmenterParams
 from services.demo.evaluation import evaluate as evaluation
 from services.demo.evaluation.score import DEFAULT_MARGIN
+from services.segmenter import methods
 
 
 @dataclass(frozen=True)
@@ -23,8 +25,8 @@ class DemoConfig:
     mirror: bool = True
     service_log_level: str = "WARNING"
     command: str = "apprentice demo"
-    #: Segmentation method the live segmenter runs (None: the default method).
-    option: str | None = None
+    #: What the live segmenter runs (None: the default method with its parameters).
+    params: SegmenterParams | None = None
     #: Scenario files to run instead of built-in names.
     files: tuple[Path, ...] = ()
     #: Run the suite (every shipped suite file, each with its seeds).
@@ -45,6 +47,11 @@ class DemoConfig:
     dry_run: bool = False
 
     @property
+    def live_params(self) -> SegmenterParams:
+        """The parameters the live segmenter runs."""
+        return self.params or evaluation.params_for(evaluation.default_method())
+
+    @property
     def live_method(self) -> str:
-        """The method the live segmenter runs."""
-        return self.option or evaluation.default_method()
+        """The name the reports give the live segmenter's method (marked if changed)."""
+        return methods.label(self.live_params)

@@ -14,7 +14,6 @@ arguments for the segmenter service.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +21,8 @@ from typing import Literal
 
 from protocol import keys
 from protocol.errors import ApprenticeError
-from services.segmenter.params import as_argv, params_from_args
+from protocol.messages import SegmenterParams
+from services.segmenter.params import as_argv
 
 #: The services of one stack, in start order (the robot first: the others ask it for its map).
 SERVICES = ("robot", "features", "segmenter", "mirror")
@@ -101,12 +101,12 @@ def command(argv: list[str]) -> list[str]:
     return [sys.executable, "-m", "services.cli", *argv]
 
 
-def segmenter_flags(args: argparse.Namespace) -> tuple[str, ...]:
-    """The segmentation flags parsed into ``args``, as arguments for ``apprentice segmenter``.
+def segmenter_flags(params: SegmenterParams) -> tuple[str, ...]:
+    """Arguments for ``apprentice segmenter`` that run exactly ``params``.
 
-    ``args`` was parsed by a parser that :func:`services.segmenter.params.add_param_arguments`
-    extended (``--method NAME`` and the parameter flags); a bad value raises
-    :class:`ApprenticeError` saying what was expected. The segmenter then runs exactly the
-    method and parameters that were asked for.
+    ``up`` and ``demo`` take the segmentation flags of
+    :func:`services.segmenter.params.add_param_arguments` (``--method NAME`` and the
+    parameters) and read them with :func:`~services.segmenter.params.params_from_args`;
+    this is the one way back to the segmenter's command line.
     """
-    return tuple(as_argv(params_from_args(args)))
+    return tuple(as_argv(params))

@@ -9,7 +9,7 @@ from protocol import cli_flags
 from services.launch import launcher
 from services.launch.up_config import DEFAULT_LISTEN, UpConfig
 from services.logs import add_log_level_argument
-from services.segmenter.params import add_param_arguments
+from services.segmenter.params import add_param_arguments, params_from_args
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -163,7 +163,7 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
         grace=args.grace,
         ready_timeout=args.ready_timeout,
         log_level=args.log_level,
-        segmenter_args=launcher.segmenter_flags(args),
+        segmenter_args=launcher.segmenter_flags(params_from_args(args)),
         secure=args.secure,
         credentials=args.credentials,
         tls=args.tls,

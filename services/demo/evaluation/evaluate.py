@@ -267,13 +267,16 @@ def evaluate(
     command: str,
     live_method: str,
     methods: Sequence[Contender] | None = None,
+    live_params: SegmenterParams | None = None,
 ) -> RunReport:
-    """Score the written log with every method; check the live method offline == online."""
+    """Score the written log with every method; check the live method offline == online.
+
+    ``live_params`` are what the live segmenter ran (default: method ``live_method``'s)."""
     log = read_log(log_path)
     frames = list(log.frames)
     live = [b.t for b in run.boundaries]
     warnings = list(run.warnings)
-    params = params_for(live_method)
+    params = live_params or params_for(live_method)
     if run.summary is not None and run.summary.params != params:
         warnings.append(
             f"the live segmenter reports parameters {run.summary.params} but the demo asked "

@@ -22,7 +22,7 @@ from services.demo.runner.script import scenario_places
 from services.demo.runner.teacher import Progress, TeacherConfig, run_teacher
 from services.demo.scenario import builtin, schema
 from services.demo.scenario.model import Scenario
-from services.launch import orchestrate
+from services.launch import launcher, orchestrate
 
 log = logging.getLogger("apprentice.demo")
 
@@ -57,18 +57,6 @@ class _ProgressLine:
             print(file=sys.stderr)
 
 
-def segmenter_flags(option: str | None) -> tuple[str, ...]:
-    """The segmenter service flags that run method ``option`` (None: its default)."""
-    if option is None:
-        return ()
-    names = evaluation.method_names()
-    if option not in names:
-        raise ApprenticeError(f"unknown method {option!r}: expected one of {', '.join(names)}")
-    if option == evaluation.default_method():
-        return ()
-    return ("--method", option)
-
-
 def run_scenario(
     config: DemoConfig,
     scenario: Scenario,
@@ -88,7 +76,7 @@ def run_scenario(
         realtime=config.realtime,
         mirror=config.mirror,
         log_level=config.service_log_level,
-        segmenter_args=segmenter_flags(config.option),
+        segmenter_args=launcher.segmenter_flags(config.live_params),
         robot_args=scenario.robot_args(),
     )
     progress = _ProgressLine(quiet)
@@ -120,6 +108,7 @@ def run_scenario(
         wall_seconds=time.monotonic() - started,
         command=config.command,
         live_method=config.live_method,
+        live_params=config.live_params,
         methods=methods,
     )
     if config.figures:
