@@ -103,6 +103,16 @@ def parse_detections_key(key: str) -> str:
     return _parse(key, "detections")
 
 
+def box_moved_key(robot: str) -> str:
+    """A box the robot does not hold moved by contact (:class:`BoxMoved`, robot service)."""
+    return _build(robot, "box-moved")
+
+
+def parse_box_moved_key(key: str) -> str:
+    """Robot id of a :func:`box_moved_key`."""
+    return _parse(key, "box-moved")
+
+
 def map_key(robot: str) -> str:
     """Queryable answering the world map (walls, obstacles, objects, bounds)."""
     return _build(robot, "map")
@@ -247,7 +257,7 @@ def robot_of(key: str) -> str:
 # ("skills" is in :data:`SERVICES` above).
 
 #: Commands the skills service serves, each a queryable under ``<robot>/skills/cmd/<name>``.
-SKILLS_COMMANDS = ("rename",)
+SKILLS_COMMANDS = ("rename", "perform")
 
 
 def labels_key(robot: str) -> str:
@@ -293,3 +303,52 @@ def parse_skills_cmd_key(key: str) -> tuple[str, str]:
 def velocity_cmd_key(robot: str) -> str:
     """Queryable of the robot service for :class:`VelocityCommand` (reactive controllers)."""
     return _build(robot, "cmd", "velocity")
+
+
+def performance_key(robot: str) -> str:
+    """Progress of a performance the skills service runs (:class:`PerformanceStatus`)."""
+    return _build(robot, "performance")
+
+
+def parse_performance_key(key: str) -> str:
+    """Robot id of a :func:`performance_key`."""
+    return _parse(key, "performance")
+
+
+# --- shards (issue 25): segmenters sharing the robots of one bus ----------------------------
+# Appended apart, like the skills keys. A shard's token is not under a robot (it serves
+# many), so its first chunk is ``_shards``, which no robot id can be.
+
+SHARDS = "_shards"
+SHARD_RE = re.compile(r"^[a-z0-9][a-z0-9_.-]{0,63}$")
+
+
+def shard_key(service: str, shard: str = "*", zid: str = "*") -> str:
+    """Liveliness token of one shard (named ``shard``, session ``zid``) of ``service``.
+
+    Every process of a sharded service declares one, so killing it removes its token and
+    the others take its robots (``services.segmenter.shards``).
+    """
+    if service not in SERVICES:
+        raise KeyFormatError(f"unknown service {service!r}: expected one of {', '.join(SERVICES)}")
+    if shard != "*" and not SHARD_RE.match(shard):
+        raise KeyFormatError(
+            f"invalid shard name {shard!r}: expected 1-64 characters of a-z, 0-9, '_', '.' "
+            "or '-', starting with a letter or digit"
+        )
+    if zid != "*" and not re.fullmatch(r"[0-9a-f]{1,64}", zid):
+        raise KeyFormatError(f"invalid session id {zid!r}: expected up to 64 hex digits")
+    return "/".join((PREFIX, SHARDS, service, shard, zid))
+
+
+def parse_shard_key(key: str) -> tuple[str, str, str]:
+    """``(service, shard, zid)`` of a :func:`shard_key`."""
+    parts = str(key).split("/")
+    head = PREFIX.split("/")
+    if len(parts) != len(head) + 4 or parts[: len(head) + 1] != [*head, SHARDS]:
+        raise KeyFormatError(
+            f"key {key!r} does not have the form {PREFIX}/{SHARDS}/<service>/<shard>/<zid>"
+        )
+    service, shard, zid = parts[len(head) + 1 :]
+    shard_key(service, shard, zid)  # validates each chunk
+    return service, shard, zid

@@ -46,6 +46,8 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
+from collections import Counter
 from collections.abc import Callable, Iterable
 from types import TracebackType
 
@@ -101,6 +103,8 @@ class Presence:
         self._parse = parse
         self._on_change = on_change
         self._tokens: dict[str, str] = {}  # token key -> name
+        self._names: Counter[str] = Counter()  # name -> tokens alive under it
+        self._frozen: frozenset[str] | None = frozenset()  # the names, until they change
         self._changed = threading.Condition(threading.Lock())
         self._throttle = Throttle(log, interval=30.0)
         self._subscriber: zenoh.Subscriber[None] | None = session.liveliness().declare_subscriber(
@@ -114,12 +118,17 @@ class Presence:
             return
         put = sample.kind == zenoh.SampleKind.PUT
         with self._changed:
-            before = name in self._tokens.values()
-            if put:
+            before = name in self._names
+            if put and key not in self._tokens:
                 self._tokens[key] = name
-            else:
-                self._tokens.pop(key, None)
-            after = name in self._tokens.values()
+                self._names[name] += 1
+            elif not put and self._tokens.pop(key, None) is not None:
+                self._names[name] -= 1
+                if self._names[name] <= 0:
+                    del self._names[name]
+            after = name in self._names
+            if before != after:
+                self._frozen = None
             self._changed.notify_all()
         if before != after and self._on_change is not None:
             try:
@@ -133,7 +142,12 @@ class Presence:
     def alive(self) -> frozenset[str]:
         """The names alive now."""
         with self._changed:
-            return frozenset(self._tokens.values())
+            return self._alive()
+
+    def _alive(self) -> frozenset[str]:
+        if self._frozen is None:
+            self._frozen = frozenset(self._names)
+        return self._frozen
 
     def missing(self, names: Iterable[str]) -> list[str]:
         """Those of ``names`` with no token alive now, in the order given."""
@@ -147,9 +161,7 @@ class Presence:
         """
         test = (lambda alive: want in alive) if isinstance(want, str) else want
         with self._changed:
-            return self._changed.wait_for(
-                lambda: test(frozenset(self._tokens.values())), max(0.0, timeout)
-            )
+            return self._changed.wait_for(lambda: test(self._alive()), max(0.0, timeout))
 
     def close(self) -> None:
         """Undeclare the subscriber (again: nothing; a closed session: logged, not raised)."""
@@ -176,21 +188,65 @@ class Presence:
         self.close()
 
 
+#: ``alive_now``: a history burst this quiet is over (when the query is slower), seconds.
+ALIVE_QUIET = 0.5
+
+
 def alive_now(
     session: zenoh.Session, key_expr: str, *, parse: Parse | None = None, timeout: float = 1.0
 ) -> set[str]:
     """The names of the tokens alive on ``key_expr``, asked once (waits up to ``timeout`` s).
 
-    Every reply is drained, so the query is over when this returns; tokens ``parse``
-    refuses are left out, as in :class:`Presence`.
+    Tokens ``parse`` refuses are left out, as in :class:`Presence`. Two ways at once: a
+    liveliness query, whose end says the answer is whole (a small answer comes in
+    milliseconds), and a liveliness subscriber with history, which a router answers in one
+    burst: over when the query ends, or when the burst has been quiet for
+    :data:`ALIVE_QUIET` s, or at ``timeout``. Replies go to a callback, not to Zenoh's
+    default channel: that channel holds 256 replies and, full, blocked the ``get`` itself
+    past any timeout (257 tokens hung it). Zenoh's own cost of a query grows with the
+    square of the answer (2,000 tokens through a router: 0.6 s; 10,000: over a minute on
+    a loaded machine), which the history burst does not pay.
     """
     found: set[str] = set()
-    for reply in session.liveliness().get(key_expr, timeout=timeout):
-        if reply.ok is not None:
-            name = _name(parse, str(reply.ok.key_expr))
-            if name is not None:
+    lock = threading.Lock()
+    done = threading.Event()
+    last = [time.monotonic()]
+
+    def add(key: str) -> None:
+        name = _name(parse, key)
+        if name is not None:
+            with lock:
                 found.add(name)
-    return found
+                last[0] = time.monotonic()
+
+    def on_reply(reply: zenoh.Reply) -> None:
+        if reply.ok is not None:
+            add(str(reply.ok.key_expr))
+
+    def on_token(sample: zenoh.Sample) -> None:
+        if sample.kind == zenoh.SampleKind.PUT:
+            add(str(sample.key_expr))
+
+    deadline = time.monotonic() + timeout
+    cancel = zenoh.CancellationToken()
+    watch = session.liveliness().declare_subscriber(key_expr, on_token, history=True)
+    try:
+        session.liveliness().get(
+            key_expr,
+            zenoh.handlers.Callback(on_reply, done.set),
+            timeout=timeout,
+            cancellation_token=cancel,
+        )
+        while not done.wait(max(0.0, min(ALIVE_QUIET / 5, deadline - time.monotonic()))):
+            with lock:
+                quiet = bool(found) and time.monotonic() - last[0] >= ALIVE_QUIET
+            if quiet or time.monotonic() >= deadline:
+                break
+    finally:
+        cancel.cancel()
+        watch.undeclare()
+    with lock:
+        return set(found)
 
 
 def _advanced(session: zenoh.Session, key: str, chunk: str, timeout: float) -> set[str]:

@@ -10,7 +10,8 @@ naming the field that failed (``$.points[0].x``).
 The messages live in modules by job (``base``: limits, scalar types, geometry;
 ``robot``: what the robot publishes and its map; ``commands``: the teacher's commands
 and their reply; ``segmentation``: features, boundaries, a demonstration's lifecycle, the
-feature log; ``skills``: labels and the repertoire; ``codec``: encode and decode); import
+feature log; ``skills``: labels and the repertoire; ``views``: renames in band and
+performances from the console; ``codec``: encode and decode); import
 them from here, ``from protocol.messages import X``.
 """
 
@@ -62,6 +63,7 @@ from protocol.messages.commands import (
 from protocol.messages.robot import (
     GRASP_OFFSET,
     Bounds,
+    BoxMoved,
     Detection,
     Detections,
     GripperState,
@@ -77,6 +79,7 @@ from protocol.messages.robot import (
 from protocol.messages.segmentation import (
     LOG_FORMAT,
     LOG_VERSION,
+    METHOD_PARAMS,
     Boundary,
     Candidate,
     CandidateKind,
@@ -95,6 +98,7 @@ from protocol.messages.segmentation import (
     Segment,
     SegmenterParams,
     SegmentStream,
+    method_label,
 )
 from protocol.messages.skills import (
     BehaviorInfo,
@@ -102,6 +106,15 @@ from protocol.messages.skills import (
     RepertoireView,
     SegmentLabel,
     Signature,
+    TaskInfo,
+)
+from protocol.messages.views import (
+    BehaviorRenamed,
+    LabelStream,
+    PerformAction,
+    PerformanceStatus,
+    PerformCommand,
+    PerformPhase,
 )
 
 __all__ = [
@@ -116,10 +129,13 @@ __all__ = [
     "MAX_OBJECTS",
     "MAX_PAYLOAD_BYTES",
     "MAX_POINTS",
+    "METHOD_PARAMS",
     "AnyCommand",
     "BehaviorInfo",
+    "BehaviorRenamed",
     "Boundary",
     "Bounds",
+    "BoxMoved",
     "Candidate",
     "CandidateKind",
     "CandidateRef",
@@ -144,6 +160,7 @@ __all__ = [
     "GripperAction",
     "GripperCommand",
     "GripperState",
+    "LabelStream",
     "MapObject",
     "Message",
     "MethodName",
@@ -152,6 +169,10 @@ __all__ = [
     "NonNegative",
     "Obstacle",
     "PauseCommand",
+    "PerformAction",
+    "PerformCommand",
+    "PerformPhase",
+    "PerformanceStatus",
     "Point",
     "Pose2D",
     "PutCommand",
@@ -167,6 +188,7 @@ __all__ = [
     "Signature",
     "StopCommand",
     "TakeCommand",
+    "TaskInfo",
     "TaskKind",
     "TaskPhase",
     "TaskStatus",
@@ -180,6 +202,7 @@ __all__ = [
     "WorldMap",
     "decode",
     "encode",
+    "method_label",
     "nesting_depth_exceeds",
     "to_builtins",
 ]

@@ -65,7 +65,7 @@ _ROBOT_COMMANDS = tuple(c for c in keys.COMMANDS if c not in FEATURE_COMMANDS)
 #: The identities of the bus, by Zenoh user name.
 IDENTITIES: dict[str, Identity] = {
     "robot": Identity(
-        publishes=(_key("state"), _key("scan"), _key("detections")),
+        publishes=(_key("state"), _key("scan"), _key("detections"), _key("box-moved")),
         serves=(*_commands(*_ROBOT_COMMANDS), _key("map")),
         tokens=("robot",),
     ),
@@ -76,14 +76,15 @@ IDENTITIES: dict[str, Identity] = {
     ),
     "segmenter": Identity(
         publishes=(_key("candidates"),),
-        advanced=(_key("boundaries"), _key("demo")),
+        advanced=(_key("boundaries"),),  # not demo: it publishes nothing there
         tokens=("segmenter",),
     ),
     "mirror": Identity(tokens=("mirror",)),
     "skills": Identity(
-        advanced=(_key("labels"),),
+        advanced=(_key("labels"), _key("performance")),
         serves=(_key("skills/cmd/*"), _key("repertoire")),
         tokens=("skills",),
+        teaches=True,  # it drives the robot when the teacher has it perform a task
     ),
     "console": Identity(tokens=("console",), teaches=True),
     "teacher": Identity(teaches=True),
@@ -91,7 +92,7 @@ IDENTITIES: dict[str, Identity] = {
 }
 
 #: Identities that run a service of ``apprentice up`` / compose (the others are clients).
-SERVICE_IDENTITIES = ("robot", "features", "segmenter", "mirror")
+SERVICE_IDENTITIES = ("robot", "features", "segmenter", "mirror", "skills")
 
 _EVERYTHING = [f"{keys.PREFIX}/**", f"{keys.PREFIX}/**/@adv/**"]
 
@@ -154,6 +155,7 @@ def access_control(identities: Mapping[str, Identity] = IDENTITIES) -> dict[str,
         tokens = [keys.alive_key(_ANY, service) for service in identity.tokens]
         # One writer per robot (protocol.bus.WriterGuard): a token per writing session.
         tokens += [keys.writer_key(_ANY, service) for service in identity.tokens]
+        tokens += [keys.shard_key(s) for s in identity.tokens if s == "segmenter"]  # shards
         tokens += [f"{key}/@adv/**" for key in identity.advanced]
         if publish:
             rules.append(_rule(f"{user}-publish", ["put", "delete"], "ingress", publish))

@@ -1,4 +1,4 @@
-"""``apprentice up``: robot, features, segmenter and mirror on this machine, supervised.
+"""``apprentice up``: robot, features, segmenter, mirror and skills on this machine, supervised.
 
 ``up`` hosts the bus: its own Zenoh session is a router listening on ``--listen``, and
 every service is a child process (``python -m services.cli <service>``) connecting to it
@@ -27,11 +27,13 @@ from protocol import keys, security
 from protocol.bus import Presence, service_name
 from protocol.errors import ApprenticeError
 from protocol.session import ENV_PREFIX, ZenohOptions, open_session, stop_event
+from services.features import recovery
 from services.launch import launcher
 from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
 from services.launch.up_config import UpConfig
 from services.launch.up_flags import build_parser, config_from_args
 from services.logs import setup_logging
+from services.segmenter import shards
 from services.segmenter.params import params_from_args
 
 log = logging.getLogger("apprentice.up")
@@ -62,7 +64,7 @@ def banner(config: UpConfig, viewer_url: str | None) -> str:
     join = f"--robot {config.robot} --connect {config.connect} --no-multicast"
     secured = ", authenticated" if config.secured else ""
     lines = [
-        f"apprentice up: ready: {', '.join(SERVICES)} of robot {config.robot} are alive "
+        f"apprentice up: ready: {', '.join(config.services)} of robot {config.robot} are alive "
         f"(world {config.world}, bus {config.endpoint}{secured})",
         f"  console:  {config.join_env('console')}apprentice console {join}",
         f"  watch:    {config.join_env('watcher')}apprentice watch {join}",
@@ -71,7 +73,8 @@ def banner(config: UpConfig, viewer_url: str | None) -> str:
         lines.append(f"  viewer:   {viewer_url or config.viewer_url}")
     lines += [
         f"  logs:     {config.out / 'logs'} (feature logs), "
-        f"{config.out / 'recordings'} (Rerun recordings)",
+        f"{config.out / 'recordings'} (Rerun recordings)"
+        + (f", {config.out / 'skills'} (behaviors)" if config.skills else ""),
         "Ctrl-C stops everything.",
     ]
     return "\n".join(lines)
@@ -82,6 +85,16 @@ def _service_command(config: UpConfig, service: str) -> Callable[[int], list[str
 
     def argv(start: int) -> list[str]:
         return launcher.command(config.service_argv(service, start))
+
+    return argv
+
+
+def _shard_command(config: UpConfig, n: int) -> Callable[[int], list[str]]:
+    """The argv factory of shard ``n`` of the segmenter (``--segmenters``)."""
+
+    def argv(start: int) -> list[str]:
+        segmenter = config.service_argv("segmenter", start)
+        return launcher.command(shards.shard_argv(segmenter, f"{config.robot}-{n}"))
 
     return argv
 
@@ -141,11 +154,19 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
     """Supervise the services until ``stop`` is set; 1 when a service exhausted its restarts."""
     (config.out / "logs").mkdir(parents=True, exist_ok=True)
     (config.out / "recordings").mkdir(parents=True, exist_ok=True)
+    services = config.services
+    recovery.report_open_logs(config.out / "logs", config.robot)  # closed by features
     output = _Output()
     specs = [
         ChildSpec(name, _service_command(config, name), env=child_env(config, name))
-        for name in SERVICES
+        for name in services
+        if name != "segmenter" or config.segmenters == 1
     ]
+    if config.segmenters > 1:  # shards (services.segmenter.shards), supervised one by one
+        specs += [
+            ChildSpec(f"segmenter-{n}", _shard_command(config, n), child_env(config, "segmenter"))
+            for n in range(1, config.segmenters + 1)
+        ]
     policy = RestartPolicy(max_restarts=config.max_restarts, grace=config.grace)
     supervisor = Supervisor(specs, policy, output)
     presence, changes = watch_services(session, config.robot)
@@ -153,13 +174,13 @@ def run(session: zenoh.Session, config: UpConfig, stop: threading.Event) -> int:
         "Zenoh router listening on %s (%s); starting %s",
         config.endpoint,
         "authenticated, access-controlled" if config.secured else "open: loopback only",
-        ", ".join(SERVICES),
+        ", ".join(services),
     )
     supervisor.start()
     try:
         _watch(config, supervisor, presence, changes, output, stop)
     finally:
-        log.info("stopping %s", ", ".join(SERVICES))
+        log.info("stopping %s", ", ".join(services))
         supervisor.stop()
         presence.close()
     if supervisor.failed:
@@ -178,6 +199,7 @@ def _watch(
     stop: threading.Event,
 ) -> None:
     """The supervision loop: restarts, readiness, presence changes, until stop or failure."""
+    services = config.services
     ready = False
     complete = False
     started = time.monotonic()
@@ -186,9 +208,9 @@ def _watch(
         supervisor.poll()
         while not changes.empty():
             service, alive = changes.get()
-            if service in SERVICES and ready:
+            if service in services and ready:
                 log.info("%s of %s is %s", service, config.robot, "alive" if alive else "gone")
-        missing = presence.missing(SERVICES)
+        missing = presence.missing(services)
         if not missing and not complete:
             if not ready:
                 print(banner(config, output.viewer_url), flush=True)

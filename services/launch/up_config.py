@@ -44,6 +44,8 @@ class UpConfig:
     log_level: str = "INFO"
     #: Flags for the segmenter (``--method NAME``, parameters): launcher.segmenter_flags.
     segmenter_args: tuple[str, ...] = ()
+    #: Segmenter processes: 1 serves this robot; more are shards sharing the bus's robots.
+    segmenters: int = 1
     #: Authentication and access control: None means on exactly when the bus leaves loopback.
     secure: bool | None = None
     #: Where the credentials live (made on first use); default OUT/secrets.
@@ -52,6 +54,8 @@ class UpConfig:
     tls: Path | None = None
     #: Where the viewer binds; default the --listen host on a loopback bus, else 127.0.0.1.
     viewer_bind: str | None = None
+    #: Whether to run the skills service (behavior labels; its store is OUT/skills).
+    skills: bool = True
 
     def __post_init__(self) -> None:
         keys.validate_robot(self.robot)
@@ -68,6 +72,8 @@ class UpConfig:
             )
         if self.max_restarts < 0:
             raise ApprenticeError(f"--max-restarts must be 0 or more, got {self.max_restarts}")
+        if self.segmenters < 1:
+            raise ApprenticeError(f"--segmenters must be 1 or more, got {self.segmenters}")
         if not 0.0 < self.speed <= 1000.0:
             raise ApprenticeError(f"--speed must be in (0, 1000], got {self.speed:g}")
         for flag, port in (("--web-port", self.web_port), ("--grpc-port", self.grpc_port)):
@@ -158,7 +164,14 @@ class UpConfig:
             else None,
             segmenter_args=self.segmenter_args,
             log_level=self.log_level,
+            skills=self.skills,
+            skills_store=self.out / "skills",
         )
+
+    @property
+    def services(self) -> tuple[str, ...]:
+        """The services this ``up`` runs, in start order."""
+        return self.launch().services
 
     def service_argv(self, service: str, start: int) -> list[str]:
         """``apprentice <service> ...`` arguments of the ``start``-th start of ``service``."""

@@ -19,8 +19,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(
         prog="apprentice up",
-        description="Start the robot, feature, segmenter and mirror services on this machine "
-        "as supervised child processes on one local Zenoh bus: print where to connect "
+        description="Start the robot, feature, segmenter, mirror and skills services on this "
+        "machine as supervised child processes on one local Zenoh bus: print where to connect "
         "(console, watch, the Rerun web viewer), restart a service that dies, stop them all "
         "on Ctrl-C or SIGTERM.",
         formatter_class=cli_flags.HelpFormatter,
@@ -58,6 +58,14 @@ def build_parser() -> argparse.ArgumentParser:
         "endpoints and scouting are up's own (a router, --listen, no multicast)",
     )
     p.add_argument(
+        "--segmenters",
+        type=int,
+        default=1,
+        metavar="N",
+        help="segmenter processes: 1 serves this robot; N > 1 start N shards that share every "
+        "robot on the bus with any other shards (a robot moves within seconds when one dies)",
+    )
+    p.add_argument(
         "--max-restarts",
         type=int,
         default=5,
@@ -81,6 +89,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="where feature logs (DIR/logs) and Rerun recordings (DIR/recordings) go",
     )
     p.add_argument("--no-viewer", action="store_true", help="do not serve the Rerun web viewer")
+    p.add_argument(
+        "--no-skills",
+        action="store_true",
+        help="do not run the skills service (behavior labels, the repertoire in OUT/skills)",
+    )
     p.add_argument("--web-port", type=int, default=9090, metavar="P", help="web viewer port")
     p.add_argument("--grpc-port", type=int, default=9876, metavar="P", help="viewer gRPC port")
     p.add_argument(
@@ -164,8 +177,10 @@ def config_from_args(args: argparse.Namespace) -> UpConfig:
         ready_timeout=args.ready_timeout,
         log_level=args.log_level,
         segmenter_args=launcher.segmenter_flags(params_from_args(args)),
+        segmenters=args.segmenters,
         secure=args.secure,
         credentials=args.credentials,
         tls=args.tls,
         viewer_bind=args.viewer_bind,
+        skills=not args.no_skills,
     )

@@ -27,6 +27,7 @@ from protocol.messages import (
     FeatureFrame,
     FeatureStream,
     GripperCommand,
+    MapObject,
     PauseCommand,
     PutCommand,
     StopCommand,
@@ -38,6 +39,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
+from sim.contact import ContactWatch
 
 log = logging.getLogger("apprentice.robot")
 
@@ -107,6 +109,8 @@ class Bus:
         self.frame_t: float | None = None  # sim time of the newest feature frame
         self.features_joined = False  # a feature service appeared since last looked
         self.last_tick: list[tuple[zenoh.Publisher, Any]] = []  # the last 10 Hz messages
+        self.taught_map: tuple[MapObject, ...] | None = None  # a performance's map boxes
+        self.truth: Any = None  # a performance's ground-truth recorder (robot/performance.py)
         congestion = zenoh.CongestionControl.BLOCK if blocking else zenoh.CongestionControl.DROP
         self._declared: list[Any] = []
 
@@ -123,6 +127,8 @@ class Bus:
         self.state = publisher(keys.state_key(robot))
         self.detections = publisher(keys.detections_key(robot))
         self.scan = publisher(keys.scan_key(robot))
+        self.box_moved = publisher(keys.box_moved_key(robot))
+        self.contacts = ContactWatch()  # boxes moved by contact (services/robot/contact.py)
         for name, kind in COMMAND_TYPES.items():
             key = keys.cmd_key(robot, name)
             self._declared.append(session.declare_queryable(key, self._on_command(key, kind)))

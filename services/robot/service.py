@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from pathlib import Path
 
 import zenoh
 
@@ -24,13 +25,15 @@ from protocol.messages import (
     GripperCommand,
     StopCommand,
     VelocityCommand,
+    WaitCommand,
     WaypointsCommand,
     encode,
 )
 from protocol.session import JSON
-from services.robot import tasks, translate, velocity
+from services.robot import performance, tasks, translate, velocity
 from services.robot.bus import Bus, Request, reply
 from services.robot.config import RobotConfig
+from services.robot.contact import pushes
 from sim.simulation import CONTROL_PERIOD, Simulation
 
 log = logging.getLogger("apprentice.robot")
@@ -46,7 +49,7 @@ NUDGE_PERIOD = 0.5
 CANCELLED = "cancelled: a stop arrived after this command"
 #: Wall seconds of command handling between two simulation steps, at most.
 ANSWER_BUDGET = 0.02
-#: Queued waypoints at most (what a RobotState can carry) and queued gripper tasks at most.
+#: Queued waypoints at most (what a RobotState can carry); queued gripper tasks and waits.
 MAX_QUEUED_WAYPOINTS = MAX_POINTS
 MAX_QUEUED_GRIPPER = 64
 #: In --max-speed, a burst of commands delays stepping by this many settle periods at most.
@@ -70,9 +73,11 @@ def run(session: zenoh.Session, config: RobotConfig, stop: threading.Event) -> N
         guard.close()
         raise
     bus = Bus(session, config.robot, blocking=config.max_speed)
+    truth = None
     mode = "max speed" if config.max_speed else f"{config.speed:g}x real time"
     log.info("robot %s in world %s, %s", config.robot, config.world, mode)
     try:
+        truth = _performance(sim, bus, config)
         _publish_tick(sim, bus, config.robot)
         if config.max_speed:
             _run_max_speed(sim, bus, config, stop)
@@ -80,9 +85,21 @@ def run(session: zenoh.Session, config: RobotConfig, stop: threading.Event) -> N
             _run_real_time(sim, bus, config, stop)
     finally:
         tasks.abandon(sim)
+        if truth is not None:
+            truth.write(sim)
         bus.close()
         guard.close()
         log.info("robot %s stopped at sim time %.2f s", config.robot, sim.t)
+
+
+def _performance(sim: Simulation, bus: Bus, config: RobotConfig) -> performance.Truth | None:
+    """A performance's taught map and ground-truth recorder (services/robot/performance.py)."""
+    if config.taught_map is not None:
+        bus.taught_map = performance.load_taught_map(Path(config.taught_map))
+        performance.check_taught_map(bus.taught_map, sim)
+    if config.truth_out is not None:
+        bus.truth = performance.Truth(sim, Path(config.truth_out))
+    return bus.truth
 
 
 def _run_real_time(sim: Simulation, bus: Bus, config: RobotConfig, stop: threading.Event) -> None:
@@ -171,7 +188,11 @@ def _publish_tick(sim: Simulation, bus: Bus, robot: str) -> None:
         scan = translate.scan_message(sim, robot)
         bus.publish(bus.detections, detections)
         bus.publish(bus.scan, scan)
+        for moved in pushes(sim, bus.contacts, robot):  # boxes moved by contact, not held
+            bus.publish(bus.box_moved, moved)
         bus.last_tick = [(bus.state, state), (bus.detections, detections), (bus.scan, scan)]
+        if bus.truth is not None:
+            bus.truth.tick(sim)
 
 
 def _answer(sim: Simulation, bus: Bus, robot: str, budget: float = ANSWER_BUDGET) -> bool:
@@ -197,7 +218,8 @@ def _answer(sim: Simulation, bus: Bus, robot: str, budget: float = ANSWER_BUDGET
 def _handle(sim: Simulation, bus: Bus, request: Request, robot: str) -> None:
     if request.command is None:  # the map
         with request.query as query:
-            query.reply(request.key, encode(translate.map_message(sim, robot)), encoding=JSON)
+            world_map = translate.map_message(sim, robot, bus.taught_map)
+            query.reply(request.key, encode(world_map), encoding=JSON)
         return
     command = request.command
     if not isinstance(command, StopCommand) and request.arrival < bus.stop_barrier:
@@ -206,7 +228,7 @@ def _handle(sim: Simulation, bus: Bus, request: Request, robot: str) -> None:
     if isinstance(command, VelocityCommand):  # skills: services/robot/velocity.py
         reply(request, velocity.handle(sim, command))
         return
-    if isinstance(command, GripperCommand | WaypointsCommand):
+    if isinstance(command, GripperCommand | WaypointsCommand | WaitCommand):
         try:
             _check_caps(sim, command)
         except QueueFull as exc:
@@ -250,11 +272,16 @@ def _check_caps(sim: Simulation, command: object) -> None:
                 f"waypoint queue full: {queued} queued, {len(command.points)} more would pass "
                 f"the cap of {MAX_QUEUED_WAYPOINTS}; wait for some to be reached or replace"
             )
-    elif isinstance(command, GripperCommand) and command.queued:
+    elif (isinstance(command, GripperCommand) and command.queued) or isinstance(
+        command, WaitCommand
+    ):
+        # Queued gripper actions and waits share one cap (3,754 waits were once queued).
         queued = len(nav.queue) - nav.pending_waypoints
         if queued >= MAX_QUEUED_GRIPPER:
+            what = "wait" if isinstance(command, WaitCommand) else "gripper task"
             raise QueueFull(
-                f"gripper task queue full: {queued} queued, the cap is {MAX_QUEUED_GRIPPER}"
+                f"{what} queue full: {queued} gripper actions and waits queued, the cap is "
+                f"{MAX_QUEUED_GRIPPER}; wait for some to be done"
             )
 
 

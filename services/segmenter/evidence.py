@@ -30,7 +30,11 @@ filled values there (null reads as 1, the far end). The cluster is judged by wha
   where another feature held valid data throughout, it then held steady on a straight
   line: a wall entered or a box closed on, not an obstacle swept past); or it moved at
   least ``alone`` from its level before, kept that distance and held steady from its
-  moment on, ending at least ``alone`` from where the segment began.
+  moment on, ending at least ``alone`` from where the segment began. A lone change is
+  judged only from a cluster its own moment opens (the moment at most a window after
+  ``c0``): it must last a whole tolerance after it, and a cluster an earlier flicker of
+  the feature opened is dropped instead (an obstacle passed on one side for 2.3 s is no
+  lone change however it is preceded).
 
 A boundary's time is the mean of its changed features' moments; its score is
 ``changed / max(n, changed) * (1 - spread / T)`` like the paper's. It takes the changed
@@ -57,7 +61,6 @@ window back, where a dropout might still be bridged): a boundary is published at
 
 from __future__ import annotations
 
-from bisect import bisect_left, bisect_right
 from collections import deque
 from collections.abc import Sequence
 from itertools import pairwise
@@ -69,9 +72,11 @@ from services.segmenter.fusion import (
     make_boundary,
     quorum_for,
 )
+from services.segmenter.levels import Levels
+from services.segmenter.robust import longest_dropout_of
 
 
-class EvidenceFuser:
+class EvidenceFuser(Levels):
     """Online fusion for the robust method (see the module docstring).
 
     ``filled[f]`` holds feature ``f``'s filled, normalized value of every frame so far,
@@ -83,15 +88,17 @@ class EvidenceFuser:
         names: Sequence[str],
         min_agree: int,
         tolerance: float,
-        lookahead: float,
+        window: int,
         min_change: float,
         alone: float,
         times: Sequence[float],
         filled: Sequence[Sequence[float]],
         validity: ValidityIndex,
     ) -> None:
-        #: Seconds of frames on each side an event's levels are averaged over.
-        self.lookahead = lookahead
+        #: Seconds of frames on each side an event's levels are averaged over (set
+        #: with the period, :meth:`set_period`).
+        self.lookahead = 0.0
+        self._window = window
         self._index = {name: f for f, name in enumerate(names)}
         self._n_features = len(names)
         self._min_agree = min_agree
@@ -111,89 +118,16 @@ class EvidenceFuser:
     #: Seconds by which filled values lag the newest frame (a dropout may still be bridged).
     settle = 0.0
 
+    def set_period(self, period: float) -> None:
+        """Split the detector's window of latency between look-ahead and settling."""
+        settle = longest_dropout_of(self._window)
+        self.settle = settle * period
+        self.lookahead = (self._window - settle) * period
+
     @property
     def horizon(self) -> float:
         """How long after ``c0.t`` frames must reach before its cluster is decided."""
         return self._tolerance + self.lookahead + self.settle
-
-    def level(self, feature: str, a: float, b: float) -> float | None:
-        """Mean filled value of ``feature`` over frames with time in ``[a, b]``."""
-        times = self._times
-        lo = bisect_left(times, a)
-        hi = bisect_right(times, b)
-        if hi <= lo:
-            return None
-        values = self._filled[self._index[feature]]
-        total = 0.0
-        for k in range(lo, hi):
-            total += values[k]
-        return total / (hi - lo)
-
-    def _before(self, feature: str, t0: float) -> float | None:
-        """The level of ``feature`` before a cluster opened at ``t0``."""
-        before = self.level(feature, t0 - self.lookahead, t0 - 1e-9)
-        if before is None:  # the demonstration starts here: its first level
-            before = self.level(feature, t0, t0 + 1e-9)
-        return before
-
-    def _after_stretch(self, t0: float) -> tuple[float, float]:
-        """Where a cluster opened at ``t0`` reads its features' levels after it."""
-        end = t0 + self._tolerance
-        return end + 1e-9, end + self.lookahead
-
-    def net_change(
-        self, feature: str, t0: float, after: tuple[float, float] | None = None
-    ) -> float:
-        """How far ``feature`` moved across a cluster opened at ``t0`` (0 if unknown):
-        from its level before ``t0`` to its level over ``after`` (default: after the
-        cluster's tolerance)."""
-        before = self._before(feature, t0)
-        level = self.level(feature, *(after or self._after_stretch(t0)))
-        if before is None or level is None:
-            return 0.0
-        return abs(level - before)
-
-    def settled(self, feature: str, a: float, b: float, *, level: bool = False) -> bool:
-        """Whether ``feature`` follows a straight line within ``min_change`` over ``[a, b]``.
-
-        A level or a steady ramp is settled; an excursion (an obstacle sweeping past, a
-        corner's bump) is not. With ``level``, only a level is (the line is flat).
-        """
-        times = self._times
-        lo = bisect_left(times, a)
-        hi = bisect_right(times, b)
-        n = hi - lo
-        if n < 3:
-            return False
-        values = self._filled[self._index[feature]]
-        xs = [values[k] for k in range(lo, hi)]
-        k_mean = (n - 1) / 2.0
-        mean = sum(xs) / n
-        slope = 0.0
-        if not level:
-            slope = sum((k - k_mean) * (x - mean) for k, x in enumerate(xs)) / (
-                n * (n * n - 1) / 12.0
-            )
-        return all(
-            abs(x - mean - slope * (k - k_mean)) <= self._min_change for k, x in enumerate(xs)
-        )
-
-    def held_change(self, feature: str, t0: float, since: float) -> float:
-        """The least distance from its level before ``t0`` that ``feature`` kept from ``since``
-        to the end of the cluster's look-ahead: how far it moved *and stayed*."""
-        before = self._before(feature, t0)
-        if before is None:
-            return 0.0
-        times = self._times
-        lo = bisect_left(times, since)
-        hi = bisect_right(times, t0 + self._tolerance + self.lookahead)
-        values = self._filled[self._index[feature]]
-        least = float("inf")
-        for k in range(lo, hi):
-            d = abs(values[k] - before)
-            if d < least:
-                least = d
-        return 0.0 if least == float("inf") else least
 
     def _steady_valid(self, feature: str, t0: float, after: tuple[float, float]) -> bool:
         """Whether ``feature`` held valid data both before ``t0`` and over ``after``: it
@@ -433,32 +367,22 @@ class EvidenceFuser:
         # whatever the quorum; two or more need the quorum.
         agreed = len(changed) >= quorum and (len(changed) > 1 or self._n_features == 1)
         edges = {c.feature: c for c in cluster if c.kind != "peak"}  # each one's last edge
+        # A lone change is judged from a cluster its own moment opens (within a window:
+        # a jump's side lobes lie up to a window before it), so that the change lasts a
+        # whole tolerance after it; an earlier flicker's cluster is dropped instead.
+        reach = self.lookahead + self.settle
         if not agreed and (
             after is not None
-            or not any(self._alone_ok(f, t0, moment[f].t, edges.get(f)) for f in changed)
+            or not any(
+                moment[f].t - t0 <= reach and self._alone_ok(f, t0, moment[f].t, edges.get(f))
+                for f in changed
+            )
         ):
             return None
         agreeing = sorted(moment.values(), key=lambda c: (c.t, c.feature))
         return make_boundary(
             self._count + 1, agreeing, n_valid, min(quorum, len(changed)), self._tolerance
         )
-
-    def _start_level(self, feature: str) -> float | None:
-        """The level ``feature`` had when the current segment began."""
-        reference = self._reference.get(feature)
-        if reference is None and self._times:  # no boundary yet: the demonstration's start
-            start = self._times[0]
-            reference = self.level(feature, start, start + self.lookahead)
-        return reference
-
-    def _away_from_start(self, feature: str, after: tuple[float, float]) -> float:
-        """How far ``feature``'s level over ``after`` is from its level at the start of
-        the current segment."""
-        level = self.level(feature, *after)
-        start = self._start_level(feature)
-        if level is None or start is None:
-            return 0.0
-        return abs(level - start)
 
     def _remember(self, t: float, keep: set[str]) -> None:
         """Each feature's level and validity as the segment that begins at ``t`` finds it,

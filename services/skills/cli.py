@@ -6,7 +6,7 @@ Subcommands:
 - ``teach SCENARIO...``: drive scripted demonstrations with the skills service
   listening (robot, features, segmenter in-process), and report purity;
 - ``purity``: purity of a store's repertoire against the taught ground truth;
-- ``show``: the behaviors of a repertoire;
+- ``show``: the behaviors of a repertoire, and the demonstrations it refused (why);
 - ``task DEMO...``: a task model from stored demonstrations, merged by their longest
   common subsequence (``--out FILE`` writes it, ``--show FILE`` prints one);
 - ``export DEMO...``: LeRobot v3 dataset (``--lerobot DIR``) and MCAP (``--mcap DIR``);
@@ -201,6 +201,7 @@ def _purity(store: Path) -> int:
 
 
 def _show(store: Path) -> int:
+    from services.skills.coverage import read_refusals
     from services.skills.repertoire import Repertoire
 
     repertoire = Repertoire.load(store / "repertoire.json")
@@ -208,6 +209,8 @@ def _show(store: Path) -> int:
     for b in repertoire.behaviors:
         renamed = f" (proposed {b.proposed})" if b.renamed else ""
         print(f"{b.id:<6} {b.name:<24} {len(b.members):3d} segments{renamed}")
+    for refusal in read_refusals(store / "refused"):
+        print(f"not learned: {refusal.get('id')}: {refusal.get('reason')}")
     return 0
 
 
@@ -232,7 +235,8 @@ def _task(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from services.skills.export import export_lerobot, export_mcap
+    from services.skills.export import export_lerobot
+    from services.skills.export_mcap import export_mcap
     from services.skills.repertoire import Repertoire
 
     if args.lerobot is None and args.mcap is None:

@@ -11,8 +11,9 @@ subscribers with history, so a late start still follows the demonstration). Out:
   (:class:`RenameBehavior` -> :class:`CommandReply`, refused with the reason);
 - a liveliness token ``alive_key(robot, "skills")``.
 
-Callbacks only queue raw samples; the thread calling :func:`run` decodes and
-processes them. A malformed payload is logged (throttled) and dropped.
+Callbacks only queue raw samples (with who published them and when, :func:`_stamp`);
+the thread calling :func:`run` decodes and processes them. A malformed
+payload is logged (throttled) and dropped.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ from protocol import keys
 from protocol.bus import wait_for_map
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
+    BehaviorRenamed,
     Boundary,
     CommandReply,
     DemoEnded,
@@ -48,6 +50,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
+from services.skills import performing
 from services.skills.labeler import Labeler
 from services.skills.repertoire import THRESHOLD, Repertoire
 
@@ -99,7 +102,9 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
     declared: list[Any] = []
 
     def put(kind: str) -> Any:
-        return lambda sample: inbox.put((kind, (str(sample.key_expr), sample.payload.to_bytes())))
+        return lambda sample: inbox.put(
+            (kind, (str(sample.key_expr), sample.payload.to_bytes(), *_stamp(sample)))
+        )
 
     try:
         labels = zext.declare_advanced_publisher(
@@ -130,6 +135,9 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
                 keys.repertoire_key(robot), lambda q: inbox.put(("repertoire", q))
             )
         )
+        declared.append(
+            performing.serve(session, robot, config.store, label_only=labeler.label_only)
+        )
         # The token last: whoever sees it can use every key the service serves.
         declared.append(session.liveliness().declare_token(keys.alive_key(robot, "skills")))
         fetcher = threading.Thread(
@@ -146,7 +154,7 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
             now = time.monotonic()
             if kind:
                 try:
-                    _handle(labeler, config, kind, item, now)
+                    _handle(labeler, config, kind, item, now, labels)
                 except ProtocolError as exc:
                     key = item[0] if isinstance(item, tuple) else kind
                     if now - warned.get(key, -1e9) > 5.0:
@@ -164,11 +172,13 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
 _ROBOT_TYPES = {"state": RobotState, "scan": Scan, "detections": Detections}
 
 
-def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: float) -> None:
+def _handle(
+    labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: float, labels: Any
+) -> None:
     if kind == "map":
         labeler.recorder.set_map(item)
     elif kind == "robot":
-        key, payload = item
+        key, payload = item[0], item[1]
         chunk = key.rsplit("/", 1)[-1]
         message_type = _ROBOT_TYPES.get(chunk)
         if message_type is None:
@@ -181,21 +191,23 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
         else:
             labeler.recorder.on_detections(message, now)
     elif kind == "boundary":  # boundaries, then the summary, in band (wire @v2)
-        message = decode(item[1], SegmentStream)
+        _, payload, source, wall = item
+        message = decode(payload, SegmentStream)
         if isinstance(message, Boundary):
-            labeler.on_boundary(message, now)
+            labeler.on_boundary(message, now, source)
         else:
-            labeler.on_summary(message, now)
+            labeler.on_summary(message, now, source, wall)
     elif kind == "demo":
-        event = decode(item[1], DemoEvent)
+        _, payload, source, wall = item
+        event = decode(payload, DemoEvent)
         if isinstance(event, DemoStarted):
-            labeler.on_started(event)
+            labeler.on_started(event, wall)
         elif isinstance(event, DemoEnded):
             labeler.on_ended(event)
         elif isinstance(event, DemoSummary):
-            labeler.on_summary(event, now)
+            labeler.on_summary(event, now, source, wall)
     elif kind == "rename":
-        _rename(labeler, item)
+        _rename(labeler, item, labels)
     elif kind == "repertoire":
         with item:
             view = RepertoireView(
@@ -203,15 +215,17 @@ def _handle(labeler: Labeler, config: SkillsConfig, kind: str, item: Any, now: f
                 demos=len(labeler.repertoire.data.demos),
                 behaviors=labeler.repertoire.info(),
                 path=str(config.repertoire_path),
+                tasks=performing.saved_tasks(config.store),
             )
             item.reply(item.key_expr, encode(view), encoding=JSON)
 
 
-def _rename(labeler: Labeler, query: zenoh.Query) -> None:
+def _rename(labeler: Labeler, query: zenoh.Query, labels: Any) -> None:
     with query:
         payload = query.payload.to_bytes() if query.payload is not None else b""
         try:
             command = decode(payload, RenameBehavior)
+            old = labeler.repertoire.find(command.behavior).name
             behavior = labeler.repertoire.rename(command.behavior, command.name)
             labeler.repertoire.save()
         except (ProtocolError, ApprenticeError) as exc:
@@ -219,6 +233,11 @@ def _rename(labeler: Labeler, query: zenoh.Query) -> None:
             query.reply_err(encode(CommandReply(accepted=False, reason=str(exc))), encoding=JSON)
             return
         log.info("behavior %s renamed %r", behavior.id, behavior.name)
+        # In band with the labels: every view (and a late one, from history) renames it.
+        renamed = BehaviorRenamed(
+            robot=labeler.robot, behavior=behavior.id, name=behavior.name, old=old
+        )
+        labels.put(encode(renamed), encoding=JSON)
         query.reply(query.key_expr, encode(CommandReply(accepted=True)), encoding=JSON)
 
 
@@ -233,3 +252,24 @@ def _fetch_map(
     world = wait_for_map(session, robot, retry=retry, query_timeout=retry, stop=stop)
     if world is not None:
         inbox.put(("map", world))
+
+
+def _stamp(sample: zenoh.Sample) -> tuple[str, float | None]:
+    """``(who published it, when)``: the publisher's entity id, and Unix seconds.
+
+    The id is the advanced publisher's (``zid/eid`` from the sample's source info; or
+    the timestamp's id): the same for a sample replayed from its history, another for
+    the next run's. The time is the sample's timestamp, or now (when it arrived).
+    """
+    info, stamp = sample.source_info, sample.timestamp
+    source = ""
+    if info is not None:
+        source = f"{info.source_id.zid}/{info.source_id.eid}"
+    elif stamp is not None:
+        source = str(stamp.get_id())
+    if stamp is None:
+        return source, time.time()
+    try:
+        return source, stamp.get_time().timestamp()
+    except (AttributeError, ValueError, OverflowError):
+        return source, time.time()
