@@ -9,7 +9,7 @@ import pytest
 import zenoh
 
 from protocol import keys
-from protocol.bus.client import query_map, start_demo, wait_alive
+from protocol.client import query_map, start_demo, wait_alive
 from protocol.errors import ApprenticeError
 from protocol.messages import Boundary, CommandReply, DemoCommand, DemoSummary, encode
 from protocol.session import JSON

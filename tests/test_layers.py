@@ -65,6 +65,7 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ("services/features/engine.py", "import services.robot", "layers"),
         ("services/demo/cli.py", "from services.robot import translate", "internals-robot"),
         ("services/skills/cli.py", "import services.launch.up", "commands-on-top"),
+        ("services/demo/scenario/model.py", "import services.demo.runner.suite", "acyclic"),
     ],
 )
 def test_a_forbidden_import_breaks_its_contract(
@@ -78,6 +79,7 @@ def test_a_forbidden_import_breaks_its_contract(
     finally:
         path.write_text(original)
     assert result.returncode != 0, result.stdout
-    assert (
-        "BROKEN" in result.stdout and module.removesuffix(".py").replace("/", ".") in result.stdout
-    )
+    dotted = module.removesuffix(".py").replace("/", ".")
+    # Layer and protected contracts name the module; acyclic ones the sibling package.
+    named = dotted in result.stdout or f".{dotted.split('.')[-2]} ->" in result.stdout
+    assert "BROKEN" in result.stdout and named, result.stdout

@@ -16,10 +16,10 @@ Use these instead of writing the loop again:
 - :func:`get_one` / :func:`fetch_map` / :func:`wait_for_map`: the first *usable* reply
   to a query (a rogue reply cannot win by being first), the map fetch everyone shares
   and its retrying form (``query``);
-- ``client`` (import it as :mod:`protocol.bus.client`: it needs :mod:`protocol.session`,
-  which needs this kit): :func:`~protocol.bus.client.query_map`,
-  :func:`~protocol.bus.client.wait_alive`, :func:`~protocol.bus.client.start_demo`, a
-  client's steps (map, services alive, a demonstration started).
+- beside the kit, :mod:`protocol.client` (it needs :mod:`protocol.session`, which needs
+  this kit): :func:`~protocol.client.query_map`, :func:`~protocol.client.wait_alive`,
+  :func:`~protocol.client.start_demo`, a client's steps (map, services alive, a
+  demonstration started).
 """
 
 from protocol.bus.basics import Throttle, poll

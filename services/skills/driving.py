@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 import zenoh
 
 from protocol import keys
-from protocol.bus.client import query_map, start_demo
+from protocol.client import query_map, start_demo
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     DemoCommand,

@@ -25,7 +25,7 @@ from typing import Any
 import msgspec
 
 from protocol.bus import poll
-from protocol.bus.client import wait_alive
+from protocol.client import wait_alive
 from protocol.errors import ApprenticeError
 from protocol.session import ZenohOptions, open_session
 from services.launch import orchestrate

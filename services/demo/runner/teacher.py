@@ -22,7 +22,7 @@ import zenoh
 import zenoh.ext
 
 from protocol import keys
-from protocol.bus.client import query_map, start_demo, wait_alive
+from protocol.client import query_map, start_demo, wait_alive
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.messages import (
     Boundary,

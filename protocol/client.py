@@ -8,9 +8,7 @@ from collections.abc import Callable
 import zenoh
 
 from protocol import keys
-from protocol.bus.basics import poll
-from protocol.bus.live import Presence, service_name
-from protocol.bus.query import wait_for_map
+from protocol.bus import Presence, poll, service_name, wait_for_map
 from protocol.errors import ApprenticeError
 from protocol.messages import CommandReply, DemoCommand, WorldMap
 from protocol.session import request
