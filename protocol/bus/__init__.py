@@ -22,19 +22,21 @@ Use these instead of writing the loop again:
   demonstration started).
 """
 
+from protocol.bus.advanced import (
+    ADV_PUB,
+    ADV_SUB,
+    advanced_publishers,
+    advanced_subscribers,
+    wait_for_publishers,
+)
 from protocol.bus.basics import Throttle, poll
 from protocol.bus.inbox import Inbox, exact_key_problem, payload_of
 from protocol.bus.live import (
-    ADV_PUB,
-    ADV_SUB,
     Parse,
     Presence,
     WriterGuard,
-    advanced_publishers,
-    advanced_subscribers,
     alive_now,
     service_name,
-    wait_for_publishers,
 )
 from protocol.bus.query import fetch_map, get_one, wait_for_map
 
