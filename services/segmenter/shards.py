@@ -48,7 +48,7 @@ import zenoh.ext as zext
 
 from protocol import keys
 from protocol.bus import ADV_PUB, Inbox, Presence, payload_of
-from protocol.errors import KeyError_
+from protocol.errors import KeyFormatError
 from protocol.messages import MAX_PAYLOAD_BYTES
 
 if TYPE_CHECKING:  # the service imports this module; only its types are needed here
@@ -91,7 +91,7 @@ def member_of(key: str) -> str:
     """``name/zid`` of a segmenter :func:`~protocol.keys.shard_key` (raises if not one)."""
     service, shard, zid = keys.parse_shard_key(key)
     if service != SERVICE:
-        raise KeyError_(f"a shard token of {service!r}, not of the segmenter: {key!r}")
+        raise KeyFormatError(f"a shard token of {service!r}, not of the segmenter: {key!r}")
     return f"{shard}/{zid}"
 
 
@@ -99,7 +99,7 @@ def publishing_robot(key: str) -> str:
     """The robot of an advanced publisher's token on its features key (raises if not one)."""
     head, found, _ = str(key).partition(f"/{ADV_PUB}/")
     if not found:
-        raise KeyError_(f"not an advanced publisher's token: {key!r}")
+        raise KeyFormatError(f"not an advanced publisher's token: {key!r}")
     return keys.parse_features_key(head)
 
 

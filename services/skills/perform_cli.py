@@ -22,6 +22,7 @@ from pathlib import Path
 
 import msgspec
 
+from protocol import cli_flags
 from protocol.errors import ApprenticeError
 from protocol.session import stop_event
 from services.logs import add_log_level_argument, setup_logging
@@ -63,6 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--method", default=None, help="segmentation method (default: its)")
     add_log_level_argument(parser, default="WARNING")
+    cli_flags.normalize(parser)  # the project's help and --version
     return parser
 
 
@@ -105,7 +107,9 @@ def check_layout(world: str, robot_args: Sequence[str]) -> str:
     from services.robot import cli as robot_cli
 
     try:
-        robot_cli.config_from_args(robot_cli.parser().parse_args(["--world", world, *robot_args]))
+        robot_cli.config_from_args(
+            robot_cli.build_parser().parse_args(["--world", world, *robot_args])
+        )
     except ApprenticeError as exc:
         return f"the layout cannot be built: {exc}"
     return ""
