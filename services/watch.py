@@ -36,7 +36,7 @@ from typing import Any, TextIO
 import zenoh
 import zenoh.ext as zext
 
-from protocol import keys
+from protocol import cli_flags, keys
 from protocol.bus import Inbox, Throttle, alive_now, payload_of, service_name
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.events import Event, event_id
@@ -86,15 +86,6 @@ __all__ = [
 _Printer = Printer
 
 log = logging.getLogger("apprentice.watch")
-
-
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows defaults, except empty ones ("None", "False", "[]") that say nothing."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        if action.default in (None, False, []):
-            return action.help or ""
-        return super()._get_help_string(action) or ""
 
 
 @dataclass(frozen=True)
@@ -291,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
         "each or JSON lines. "
         "Joining late prints the current demonstration's history first; duplicates are "
         "dropped; missed samples are reported on stderr.",
-        formatter_class=HelpFormatter,
+        formatter_class=cli_flags.HelpFormatter,
     )
     parser.add_argument("--robot", default="r1", metavar="ID|*", help="robot to watch, or '*'")
     parser.add_argument(

@@ -54,13 +54,8 @@ from types import TracebackType
 import zenoh
 
 from protocol import keys
-from protocol.bus.basics import Throttle, poll
+from protocol.bus.basics import Throttle
 from protocol.errors import ApprenticeError
-
-#: The chunks under which zenoh-ext's advanced publishers and subscribers (declared with
-#: publisher or subscriber detection) put their liveliness tokens.
-ADV_PUB = "@adv/pub"
-ADV_SUB = "@adv/sub"
 
 log = logging.getLogger("apprentice.bus")
 
@@ -70,7 +65,7 @@ Parse = Callable[[str], str]
 
 
 def service_name(key: str) -> str:
-    """The service of an ``alive_key`` (raises :class:`~protocol.errors.KeyError_` if not one)."""
+    """The service of an ``alive_key`` (raises :class:`~protocol.errors.KeyFormatError` if not)."""
     return keys.parse_alive_key(key)[1]
 
 
@@ -197,15 +192,13 @@ def alive_now(
 ) -> set[str]:
     """The names of the tokens alive on ``key_expr``, asked once (waits up to ``timeout`` s).
 
-    Tokens ``parse`` refuses are left out, as in :class:`Presence`. Two ways at once: a
-    liveliness query, whose end says the answer is whole (a small answer comes in
-    milliseconds), and a liveliness subscriber with history, which a router answers in one
-    burst: over when the query ends, or when the burst has been quiet for
-    :data:`ALIVE_QUIET` s, or at ``timeout``. Replies go to a callback, not to Zenoh's
-    default channel: that channel holds 256 replies and, full, blocked the ``get`` itself
-    past any timeout (257 tokens hung it). Zenoh's own cost of a query grows with the
-    square of the answer (2,000 tokens through a router: 0.6 s; 10,000: over a minute on
-    a loaded machine), which the history burst does not pay.
+    Tokens ``parse`` refuses are left out, as in :class:`Presence`. Asked two ways at once:
+    a liveliness query, whose end says the answer is whole, and a liveliness subscriber
+    with history (a router answers in one burst): over when the query ends, when the burst
+    has been quiet for :data:`ALIVE_QUIET` s, or at ``timeout``. Replies go to a callback:
+    Zenoh's default channel holds 256 and, full, blocked the ``get`` past any timeout. A
+    query's cost grows with the square of the answer (10,000 tokens through a router:
+    over a minute on a loaded machine); the history burst does not pay it.
     """
     found: set[str] = set()
     lock = threading.Lock()
@@ -231,12 +224,8 @@ def alive_now(
     cancel = zenoh.CancellationToken()
     watch = session.liveliness().declare_subscriber(key_expr, on_token, history=True)
     try:
-        session.liveliness().get(
-            key_expr,
-            zenoh.handlers.Callback(on_reply, done.set),
-            timeout=timeout,
-            cancellation_token=cancel,
-        )
+        handler = zenoh.handlers.Callback(on_reply, done.set)
+        session.liveliness().get(key_expr, handler, timeout=timeout, cancellation_token=cancel)
         while not done.wait(max(0.0, min(ALIVE_QUIET / 5, deadline - time.monotonic()))):
             with lock:
                 quiet = bool(found) and time.monotonic() - last[0] >= ALIVE_QUIET
@@ -247,43 +236,6 @@ def alive_now(
         watch.undeclare()
     with lock:
         return set(found)
-
-
-def _advanced(session: zenoh.Session, key: str, chunk: str, timeout: float) -> set[str]:
-    def entity(token: str) -> str:
-        return "/".join(token.split(f"/{chunk}/", 1)[-1].split("/")[:2])
-
-    return alive_now(session, f"{key}/{chunk}/**", parse=entity, timeout=timeout)
-
-
-def advanced_publishers(session: zenoh.Session, key: str, *, timeout: float = 1.0) -> set[str]:
-    """Ids (``zid/eid``) of the advanced publishers on ``key`` that ``session`` sees now.
-
-    Only publishers declared with ``publisher_detection=True`` announce themselves (the
-    project's all do). Their tokens live under a verbatim ``@adv`` chunk after the key.
-    """
-    return _advanced(session, key, ADV_PUB, timeout)
-
-
-def advanced_subscribers(session: zenoh.Session, key: str, *, timeout: float = 1.0) -> set[str]:
-    """Ids of the advanced subscribers (``subscriber_detection=True``) whose key meets ``key``."""
-    return _advanced(session, key, ADV_SUB, timeout)
-
-
-def wait_for_publishers(
-    session: zenoh.Session, key: str, *, count: int = 1, timeout: float = 5.0
-) -> bool:
-    """Poll until ``session`` sees at least ``count`` advanced publishers on ``key``.
-
-    Zenoh 1.10's advanced subscriber can miss a publisher's cached history when it is
-    declared before that publisher's declarations reached its session; a subscriber that
-    must see the history waits for the publisher first. Returns whether it came in time.
-    """
-    return poll(
-        lambda: len(advanced_publishers(session, key, timeout=min(timeout, 1.0))) >= count,
-        timeout,
-        interval=0.02,
-    )
 
 
 def _writer(key: str) -> str:

@@ -89,7 +89,7 @@ class SegmenterConfig:
     def __post_init__(self) -> None:
         keys.validate_robot(self.robot, wildcard=True)
         if self.shard is not None:
-            keys.shard_key("segmenter", self.shard)  # a valid name, or KeyError_ saying why
+            keys.shard_key("segmenter", self.shard)  # a valid name, or KeyFormatError saying why
             if self.robot != keys.ANY_ROBOT:
                 raise ApprenticeError(f"a shard serves '*', not robot {self.robot!r}")
         if not self.idle_timeout > 0 or not self.end_grace >= 0:
