@@ -137,6 +137,8 @@ class Printer:
             return
         if isinstance(event, Boundary):
             self._fill_gap(event)
+        elif isinstance(event, DemoSummary):
+            self._fill_from_summary(event)
         self._print(event)
 
     def label(self, message: SegmentLabel | BehaviorRenamed, now: float = 0.0) -> None:
@@ -207,6 +209,17 @@ class Printer:
             if b.demo == boundary.demo and b.index < boundary.index
         ]
         for b in sorted(cached, key=lambda b: b.index):
+            self._print(b)
+
+    def _fill_from_summary(self, summary: DemoSummary) -> None:
+        """Print the summary's boundaries not printed yet, in order, before the summary.
+
+        The summary carries the very Boundary messages published before it, so one that
+        never came (its history sample overtaken by the live summary while joining: no
+        later boundary asks the cache for it, and no miss is reported) still prints, and
+        counts, once.
+        """
+        for b in sorted(summary.boundaries, key=lambda b: b.index):
             self._print(b)
 
     def _print(self, event: Event) -> None:

@@ -136,6 +136,27 @@ def test_a_boundary_ahead_of_its_predecessors_fetches_them_from_the_cache() -> N
     assert asked == ["r1"]
 
 
+def summary_of(*bounds: Boundary) -> DemoSummary:
+    return DemoSummary(
+        robot="r1", demo="demo-1", t_start=0.0, t_end=9.0, boundaries=list(bounds), segments=[]
+    )
+
+
+def test_a_summary_prints_its_boundaries_that_never_came_once_before_itself() -> None:
+    out = io.StringIO()
+    printer = _Printer(WatchConfig(), out)
+    printer.event(boundary(1, 1.0))
+    printer.event(summary_of(boundary(1, 1.0), boundary(2, 2.0)))  # boundary 2 was lost
+    printer.event(boundary(2, 2.0))  # and comes late after all: a duplicate
+    lines = [line for line in out.getvalue().splitlines() if not line.startswith("    ")]
+    assert [line.split()[2] + line.split()[3] for line in lines] == [
+        "boundary1",
+        "boundary2",
+        "summary2",
+    ]
+    assert printer.boundaries == 2 and printer.conflicts == []
+
+
 @contextmanager
 def watching(
     session: zenoh.Session, config: WatchConfig
@@ -284,3 +305,32 @@ def test_the_command_exits_1_short_of_its_count_and_0_on_ctrl_c(zenoh_endpoint: 
             watcher.kill()
     assert watcher.returncode == 0, stderr
     assert "Traceback" not in stderr
+
+
+def test_a_watcher_whose_history_lost_the_boundary_prints_it_from_the_summary(
+    peers: Callable[[], zenoh.Session],
+) -> None:
+    """The flake of test_security: joining while the last boundary and the summary were
+    published, zenoh 1.10 kept the live summary and dropped the boundary's history sample.
+    Here the cache holds only the summary (the boundary is out of it), the same loss."""
+    source, watch_session = peers(), peers()
+    publisher = zext.declare_advanced_publisher(
+        source,
+        keys.boundaries_key("r1"),
+        encoding=JSON,
+        cache=zext.CacheConfig(max_samples=1),
+        publisher_detection=True,
+        sample_miss_detection=zext.MissDetectionConfig(heartbeat=0.2, sporadic_heartbeat=None),
+    )
+    try:
+        publisher.put(encode(boundary(1, 1.0)))
+        publisher.put(encode(summary_of(boundary(1, 1.0))))
+        assert wait_for_publishers(watch_session, keys.boundaries_key("r1"), timeout=WAIT)
+        config = WatchConfig(robot="r1", json=True, count=1, timeout=10.0)
+        with watching(watch_session, config) as (out, _, result):
+            assert wait_until(lambda: bool(result))  # --count 1 is reached
+        assert result == [1]
+        kinds = [json.loads(line)["type"] for line in out.getvalue().splitlines()]
+        assert kinds == ["boundary", "demo-summary"]
+    finally:
+        publisher.undeclare()
