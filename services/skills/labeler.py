@@ -41,6 +41,14 @@ log = logging.getLogger("apprentice.skills")
 
 #: Wall seconds a closed segment waits for the track to cover it before it is labeled anyway.
 COVER_WAIT = 2.0
+#: Wall seconds an ``interrupted`` (provisional) summary waits for the final one that
+#: follows if the demonstration resumes (a feature service restarted or back from a stall).
+RESUME_WAIT = 30.0
+
+
+def _provisional(summary: DemoSummary) -> bool:
+    """An ``interrupted`` summary: a final one may still replace it (protocol/events.py)."""
+    return summary.reason.startswith("interrupted")
 
 
 @dataclass
@@ -132,11 +140,13 @@ class Labeler:
         if demo.wall_start is None and wall is not None:  # its start was not heard
             demo.wall_start = wall - (summary.t_end - summary.t_start)
         # The summary can overtake the last boundaries (Zenoh orders per key only): label
-        # every segment no boundary has closed yet from the summary itself.
-        for segment in summary.segments:
+        # every segment no boundary has closed yet from the summary itself. A provisional
+        # summary's last segment is still open (see _settled): not labeled here.
+        closed = summary.segments[:-1] if _provisional(summary) else summary.segments
+        for segment in closed:
             if segment.index >= demo.next_index:
                 demo.pending.append(_Pending(segment.index, segment.t_start, segment.t_end, now))
-                demo.next_index = segment.index + 1
+                demo.next_index, demo.last_t = segment.index + 1, segment.t_end
         demo.summary, demo.summary_since = summary, now
 
     def poll(self, now: float) -> list[SegmentLabel]:
@@ -154,9 +164,30 @@ class Labeler:
                 else:
                     keep.append(p)
             demo.pending = keep
-            if demo.summary is not None and not demo.pending:
+            if self._settled(demo, now) and not demo.pending:
                 out.extend(self._learn(demo))
         return out
+
+    def _settled(self, demo: _Open, now: float) -> bool:
+        """Whether ``demo``'s summary is the one to learn from (faults2, issue 23).
+
+        A final summary is. An ``interrupted`` one is provisional: the segmenter sends it
+        when the feature service went away, and a final summary replaces it if the
+        demonstration resumes (a stalled or restarted feature service), so it waits up to
+        :data:`RESUME_WAIT` s for that. Past it the demonstration is over as it stands: its
+        open last segment is labeled too, then it is learned or refused by the coverage
+        rule like any other.
+        """
+        summary = demo.summary
+        if summary is None or not _provisional(summary):
+            return summary is not None
+        if now - demo.summary_since < RESUME_WAIT:
+            return False
+        for last in summary.segments[-1:]:
+            if last.index >= demo.next_index:
+                demo.pending.append(_Pending(last.index, last.t_start, last.t_end, now))
+                demo.next_index, demo.last_t = last.index + 1, last.t_end
+        return True
 
     # --- work --------------------------------------------------------------------------------
 
