@@ -62,7 +62,18 @@ def summary_text(summary: DemoSummary, last: str | None = None) -> Text:
         f"{n_b} boundar{'y' if n_b == 1 else 'ies'}, {n_s} segment{'' if n_s == 1 else 's'},"
         f" {summary.t_start:.1f}-{summary.t_end:.1f} s"
     )
+    if _provisional(summary):
+        text.append(" · interrupted so far (may resume)", style="yellow")
     return _one_line(text)
+
+
+def _provisional(summary: DemoSummary) -> bool:
+    """An ``interrupted`` summary: the final one replaces it if the demonstration resumes."""
+    return summary.reason.startswith("interrupted")
+
+
+def _summary_of(row: _Row) -> tuple[str, str] | None:
+    return None if row.summary is None else (row.summary.robot, row.summary.demo)
 
 
 def _one_line(text: Text) -> Text:
@@ -156,12 +167,16 @@ class BoundaryLog(RichLog):
             self._add(_Row(self._boundary_line(event), boundary=event, t=event.t))
         elif isinstance(event, DemoSummary):
             self.summarised.add(event.demo)
+            mine = (event.robot, event.demo)
+            rows = [r for r in self._rows if r.ended == mine or _summary_of(r) == mine]
+            if _provisional(event) and any(r.summary and not _provisional(r.summary) for r in rows):
+                return verdict  # the final summary is shown already (history came late)
             row = _Row(self._summary_line(event), summary=event, t=event.t_end)
-            ended = next((r for r in self._rows if r.ended == (event.robot, event.demo)), None)
-            if ended is None:
+            if not rows:
                 self._add(row)
-            else:  # one line per demonstration's end: the summary says more than "ended"
-                self._rows.remove(ended)
+            else:  # one line per demonstration's end: the summary says more than "ended",
+                for old in rows:  # and a final summary more than an interrupted one
+                    self._rows.remove(old)
                 self._add(row)
                 self._redraw()
         elif isinstance(event, DemoStarted):
