@@ -226,10 +226,16 @@ class Segmentation(SceneState):
         )
         if len(summary.segments) > SUMMARY_SEGMENTS:
             segments += f"; ... ({len(summary.segments) - SUMMARY_SEGMENTS} more)"
+        # An interrupted summary is provisional: the recording cannot take it back, so it
+        # says so, and the final summary (if the demonstration resumes) follows it.
+        provisional = summary.reason.startswith("interrupted")
         self._event(
             summary.t_end,
-            f"demo {summary.demo} segmented: {len(summary.boundaries)} boundaries, "
-            f"{len(summary.segments)} segments: {segments}",
+            f"demo {summary.demo} "
+            + ("interrupted, segmented so far (may resume)" if provisional else "segmented")
+            + f": {len(summary.boundaries)} boundaries, {len(summary.segments)} segments: "
+            + segments,
+            "WARN" if provisional else "INFO",
         )
 
     # --- skills service ----------------------------------------------------------------------
