@@ -59,6 +59,8 @@ def format_event(event: Event) -> list[str]:
         f"t={event.t_start:.2f}-{event.t_end:.2f} s  (method {methods.label(event.params)}: "
         f"{methods.describe(event.params)})"
     ]
+    if event.reason.startswith("interrupted"):  # provisional: a final one follows on resume
+        lines[0] += f"  PROVISIONAL ({event.reason}; a final summary follows if it resumes)"
     for segment in event.segments:
         lines.append(
             f"    segment {segment.index}  t={segment.t_start:.2f}-{segment.t_end:.2f} s  "

@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+import msgspec
 import zenoh
 import zenoh.ext as zext
 from test_segmenter_service_support import (
@@ -155,6 +156,10 @@ def test_a_summary_prints_its_boundaries_that_never_came_once_before_itself() ->
         "summary2",
     ]
     assert printer.boundaries == 2 and printer.conflicts == []
+    # An interrupted summary says it is provisional; the final one after it prints too.
+    interrupted = msgspec.structs.replace(summary_of(), reason="interrupted: features gone")
+    assert "PROVISIONAL (interrupted: features gone;" in format_event(interrupted)[0]
+    assert "PROVISIONAL" not in format_event(summary_of())[0]
 
 
 @contextmanager
