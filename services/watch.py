@@ -198,7 +198,7 @@ def _print_loop(
     while not stop.is_set():
         now = time.monotonic()
         if history is not None and (now - last > HISTORY_QUIET or now - started > HISTORY_MAX):
-            for earlier in sorted(history, key=event_time):
+            for earlier in _in_time_order(history):
                 printer.event(earlier, now)
             history = None
         if config.count is not None and printer.boundaries >= config.count:
@@ -228,9 +228,16 @@ def _print_loop(
             last = time.monotonic()
         elif event is not None:
             printer.event(event, time.monotonic())
-    for earlier in sorted(history or [], key=event_time):  # stopped while gathering
+    for earlier in _in_time_order(history or []):  # stopped while gathering
         printer.event(earlier, time.monotonic())
     return printer.boundaries
+
+
+def _in_time_order(history: list[Event]) -> list[Event]:
+    """The history burst in time order, with each summary's boundaries beside it: one
+    whose own sample was lost on the way in still prints before the demo's end."""
+    carried = [b for e in history if isinstance(e, DemoSummary) for b in e.boundaries]
+    return sorted([*history, *carried], key=event_time)
 
 
 _WARNINGS = Throttle(log)

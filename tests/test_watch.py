@@ -327,15 +327,26 @@ def test_a_watcher_whose_history_lost_the_boundary_prints_it_from_the_summary(
         publisher_detection=True,
         sample_miss_detection=zext.MissDetectionConfig(heartbeat=0.2, sporadic_heartbeat=None),
     )
+    demo = zext.declare_advanced_publisher(
+        source,
+        keys.demo_key("r1"),
+        encoding=JSON,
+        cache=zext.CacheConfig(max_samples=10),
+        publisher_detection=True,
+        sample_miss_detection=zext.MissDetectionConfig(heartbeat=0.2, sporadic_heartbeat=None),
+    )
     try:
+        demo.put(encode(DemoEnded(robot="r1", demo="demo-1", t=9.0, frames=90)))
         publisher.put(encode(boundary(1, 1.0)))
         publisher.put(encode(summary_of(boundary(1, 1.0))))
         assert wait_for_publishers(watch_session, keys.boundaries_key("r1"), timeout=WAIT)
-        config = WatchConfig(robot="r1", json=True, count=1, timeout=10.0)
+        assert wait_for_publishers(watch_session, keys.demo_key("r1"), timeout=WAIT)
+        config = WatchConfig(robot="r1", json=True)
         with watching(watch_session, config) as (out, _, result):
-            assert wait_until(lambda: bool(result))  # --count 1 is reached
-        assert result == [1]
+            assert wait_until(lambda: out.getvalue().count("\n") >= 3)
+        assert result == [1]  # the boundary is counted: --count 1 is reached
         kinds = [json.loads(line)["type"] for line in out.getvalue().splitlines()]
-        assert kinds == ["boundary", "demo-summary"]
+        assert kinds == ["boundary", "demo-ended", "demo-summary"]  # in time order
     finally:
+        demo.undeclare()
         publisher.undeclare()
