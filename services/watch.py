@@ -11,7 +11,9 @@ index), lifecycle events by (robot, demo, kind); one that comes again with diffe
 content (two segmenters for one robot) is reported on stderr as a CONFLICT. Missed
 samples (miss detection) are reported on stderr. Boundary k arriving
 before 1..k-1 (zenoh 1.10 can drop history a live sample overtook) makes the watcher
-fetch the cache once more, so they still print, in order.
+fetch the cache once more, so they still print, in order; a summary prints, before
+itself, each of its boundaries not printed yet (the last one's history can be lost the
+same way, with no later boundary to notice), so each boundary prints and counts once.
 
 The skills service's ``labels_key`` is watched the same way: each segment's behavior
 label prints after the boundary that closed it, a rename as one line (:mod:`services.watch_print`).
