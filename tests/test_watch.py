@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 import msgspec
 import zenoh
@@ -216,18 +217,23 @@ def test_a_late_watcher_prints_the_history_then_the_live_events_once(
         probe.close()
 
 
+def cached_publisher(session: zenoh.Session, key: str, samples: int) -> Any:
+    """An advanced publisher on ``key`` caching ``samples``, as the services declare them."""
+    return zext.declare_advanced_publisher(
+        session,
+        key,
+        encoding=JSON,
+        cache=zext.CacheConfig(max_samples=samples),
+        publisher_detection=True,
+        sample_miss_detection=zext.MissDetectionConfig(heartbeat=0.2, sporadic_heartbeat=None),
+    )
+
+
 def test_json_lines_and_count_stop_after_n_distinct_boundaries(
     peers: Callable[[], zenoh.Session],
 ) -> None:
     source, watch_session = peers(), peers()
-    publisher = zext.declare_advanced_publisher(
-        source,
-        keys.boundaries_key("r1"),
-        encoding=JSON,
-        cache=zext.CacheConfig(max_samples=100),
-        publisher_detection=True,
-        sample_miss_detection=zext.MissDetectionConfig(heartbeat=0.2, sporadic_heartbeat=None),
-    )
+    publisher = cached_publisher(source, keys.boundaries_key("r1"), 100)
     try:
         # A restarted segmenter publishes a demonstration's boundaries again: 1, 2, 1, 2, 3.
         for b in (boundary(1, 1.0), boundary(2, 2.0), boundary(1, 1.0), boundary(2, 2.0)):
@@ -319,22 +325,8 @@ def test_a_watcher_whose_history_lost_the_boundary_prints_it_from_the_summary(
     published, zenoh 1.10 kept the live summary and dropped the boundary's history sample.
     Here the cache holds only the summary (the boundary is out of it), the same loss."""
     source, watch_session = peers(), peers()
-    publisher = zext.declare_advanced_publisher(
-        source,
-        keys.boundaries_key("r1"),
-        encoding=JSON,
-        cache=zext.CacheConfig(max_samples=1),
-        publisher_detection=True,
-        sample_miss_detection=zext.MissDetectionConfig(heartbeat=0.2, sporadic_heartbeat=None),
-    )
-    demo = zext.declare_advanced_publisher(
-        source,
-        keys.demo_key("r1"),
-        encoding=JSON,
-        cache=zext.CacheConfig(max_samples=10),
-        publisher_detection=True,
-        sample_miss_detection=zext.MissDetectionConfig(heartbeat=0.2, sporadic_heartbeat=None),
-    )
+    publisher = cached_publisher(source, keys.boundaries_key("r1"), 1)
+    demo = cached_publisher(source, keys.demo_key("r1"), 10)
     try:
         demo.put(encode(DemoEnded(robot="r1", demo="demo-1", t=9.0, frames=90)))
         publisher.put(encode(boundary(1, 1.0)))
