@@ -226,7 +226,11 @@ def drive_and_watch(
         target = teacher.drive()
         teacher.wait_parked(target, timeout=180)
         teacher.stop()  # a boundary settled only at the end is published now
-        assert watch.popen.wait(90) == 0, watch.err()[-3000:]
+        try:
+            code: int | None = watch.popen.wait(90)
+        except subprocess.TimeoutExpired:  # say what it printed: which event never came
+            code = None
+        assert code == 0, f"watch exit {code}\n{watch.out()[-3000:]}\n{watch.err()[-3000:]}"
         found = boundaries(watch.json_lines(), demo)
         assert found, watch.out()
         return found[0]
