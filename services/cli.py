@@ -11,23 +11,9 @@ import os
 import sys
 from collections.abc import Sequence
 
+from protocol.cli_flags import version
 from protocol.errors import ApprenticeError
-
-#: name -> (module with main(argv), one-line help). Order is the order ``--help`` shows.
-SUBCOMMANDS: dict[str, tuple[str, str]] = {
-    "demo": ("services.demo.cli", "run the paper's four demonstrations headless and score them"),
-    "segment": ("services.segmenter.offline", "segment a recorded feature log offline"),
-    "robot": ("services.robot.cli", "run the MuJoCo robot service (world, laser, camera, gripper)"),
-    "features": ("services.features.cli", "run the feature service (the salient features)"),
-    "segmenter": ("services.segmenter.cli", "run the online segmenter service"),
-    "mirror": ("services.mirror.cli", "mirror a robot's run into the Rerun viewer"),
-    "watch": ("services.watch", "print boundary and demonstration events from the bus"),
-    "console": ("tui.cli", "open the Textual teaching console"),
-    "up": ("services.launch.up", "start robot, features, segmenter and mirror on this machine"),
-    "health": ("services.health", "exit 0 when a service's liveliness token is on the bus"),
-    "skills": ("services.skills.cli", "behavior labels, the repertoire, task models, export"),
-    "perform": ("services.skills.perform_cli", "perform a learned task model with the robot"),
-}
+from services.commands import SUBCOMMANDS
 
 
 def usage() -> str:
@@ -50,8 +36,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Dispatch to a subcommand; errors we expect are printed, not traced back."""
     args = list(sys.argv[1:] if argv is None else argv)
     if args and args[0] == "--version":
-        from protocol.cli_flags import version
-
         print(f"apprentice {version()}")
         return 0
     if not args or args[0] in {"-h", "--help", "help"}:
