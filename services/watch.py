@@ -11,7 +11,9 @@ index), lifecycle events by (robot, demo, kind); one that comes again with diffe
 content (two segmenters for one robot) is reported on stderr as a CONFLICT. Missed
 samples (miss detection) are reported on stderr. Boundary k arriving
 before 1..k-1 (zenoh 1.10 can drop history a live sample overtook) makes the watcher
-fetch the cache once more, so they still print, in order.
+fetch the cache once more, so they still print, in order; a summary prints, before
+itself, each of its boundaries not printed yet (the last one's history can be lost the
+same way, with no later boundary to notice), so each boundary prints and counts once.
 
 The skills service's ``labels_key`` is watched the same way: each segment's behavior
 label prints after the boundary that closed it, a rename as one line (:mod:`services.watch_print`).
@@ -202,7 +204,7 @@ def _print_loop(
     while not stop.is_set():
         now = time.monotonic()
         if history is not None and (now - last > HISTORY_QUIET or now - started > HISTORY_MAX):
-            for earlier in sorted(history, key=event_time):
+            for earlier in _in_time_order(history):
                 printer.event(earlier, now)
             history = None
         if config.count is not None and printer.boundaries >= config.count:
@@ -234,9 +236,16 @@ def _print_loop(
             last = time.monotonic()
         elif event is not None:
             printer.event(event, time.monotonic())
-    for earlier in sorted(history or [], key=event_time):  # stopped while gathering
+    for earlier in _in_time_order(history or []):  # stopped while gathering
         printer.event(earlier, time.monotonic())
     return printer.boundaries
+
+
+def _in_time_order(history: list[Event]) -> list[Event]:
+    """The history burst in time order, with each summary's boundaries beside it: one
+    whose own sample was lost on the way in still prints before the demo's end."""
+    carried = [b for e in history if isinstance(e, DemoSummary) for b in e.boundaries]
+    return sorted([*history, *carried], key=event_time)
 
 
 _WARNINGS = Throttle(log)

@@ -61,6 +61,8 @@ def format_event(event: Event) -> list[str]:
         f"t={event.t_start:.2f}-{event.t_end:.2f} s  (method {event.method}: "
         f"{event.params.describe()})"
     ]
+    if event.reason.startswith("interrupted"):  # provisional: a final one follows on resume
+        lines[0] += f"  PROVISIONAL ({event.reason}; a final summary follows if it resumes)"
     for segment in event.segments:
         lines.append(
             f"    segment {segment.index}  t={segment.t_start:.2f}-{segment.t_end:.2f} s  "
@@ -152,6 +154,8 @@ class Printer:
             return
         if isinstance(event, Boundary):
             self._fill_gap(event)
+        elif isinstance(event, DemoSummary):
+            self._fill_from_summary(event)
         self._print(event)
 
     def label(self, message: SegmentLabel | BehaviorRenamed, now: float = 0.0) -> None:
@@ -241,6 +245,17 @@ class Printer:
             if b.demo == boundary.demo and b.index < boundary.index
         ]
         for b in sorted(cached, key=lambda b: b.index):
+            self._print(b)
+
+    def _fill_from_summary(self, summary: DemoSummary) -> None:
+        """Print the summary's boundaries not printed yet, in order, before the summary.
+
+        The summary carries the very Boundary messages published before it, so one that
+        never came (its history sample overtaken by the live summary while joining: no
+        later boundary asks the cache for it, and no miss is reported) still prints, and
+        counts, once.
+        """
+        for b in sorted(summary.boundaries, key=lambda b: b.index):
             self._print(b)
 
     def _print(self, event: Event) -> None:
