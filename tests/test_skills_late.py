@@ -58,11 +58,14 @@ def test_started_after_the_demonstration_it_refuses_and_says_why(
         (path,) = (store / "refused").glob("*.json")
         refusal = json.loads(path.read_text())
         assert refusal["demo"] == result.demo and refusal["source"]
-        assert "no context samples" in refusal["reason"] and "not learned" in refusal["reason"]
+        # No sample, or only the robot's last tick re-sent while it waits for frames.
+        reason = refusal["reason"]
+        assert "no context samples" in reason or "the track starts at" in reason, reason
+        assert "does not cover the demonstration" in reason and "not learned" in reason
         assert late.heard == []  # no segment labeled from nothing
         assert _demos(store) == []
         assert apprentice(["skills", "show", "--store", str(store)]) == 0
-        assert f"not learned: {path.stem}: no context samples" in capsys.readouterr().out
+        assert f"not learned: {path.stem}: {reason}" in capsys.readouterr().out
         # Killed and started again: it knows that one; nothing new, nothing twice.
         with Skills(running, SkillsConfig(store=store)) as again:
             assert poll(lambda: _skipped(caplog, result.demo), HEAR, interval=0.1)
