@@ -17,12 +17,12 @@ from protocol.errors import ApprenticeError
 from services.demo.config import DemoConfig
 from services.demo.evaluation import evaluate as evaluation
 from services.demo.evaluation import figures, report
-from services.demo.evaluation.evaluate import Method, Outcome
+from services.demo.evaluation.evaluate import Contender, RunReport
 from services.demo.runner.script import scenario_places
 from services.demo.runner.teacher import Progress, TeacherConfig, run_teacher
 from services.demo.scenario import builtin, schema
 from services.demo.scenario.model import Scenario
-from services.launch import orchestrate
+from services.launch import launcher, orchestrate
 
 log = logging.getLogger("apprentice.demo")
 
@@ -57,27 +57,15 @@ class _ProgressLine:
             print(file=sys.stderr)
 
 
-def segmenter_flags(option: str | None) -> tuple[str, ...]:
-    """The segmenter service flags that run method ``option`` (None: its default)."""
-    if option is None:
-        return ()
-    names = evaluation.method_names()
-    if option not in names:
-        raise ApprenticeError(f"unknown method {option!r}: expected one of {', '.join(names)}")
-    if option == evaluation.default_method():
-        return ()
-    return ("--method", option)
-
-
 def run_scenario(
     config: DemoConfig,
     scenario: Scenario,
     out_dir: Path,
     seed: int,
     stop: threading.Event,
-    methods: Sequence[Method] | None = None,
+    methods: Sequence[Contender] | None = None,
     quiet: bool = False,
-) -> Outcome:
+) -> RunReport:
     """Run one scenario with one seed end to end and write its folder; return the outcome."""
     started = time.monotonic()
     launch = orchestrate.DemoRun(
@@ -88,7 +76,7 @@ def run_scenario(
         realtime=config.realtime,
         mirror=config.mirror,
         log_level=config.service_log_level,
-        segmenter_args=segmenter_flags(config.option),
+        segmenter_args=launcher.segmenter_flags(config.live_params),
         robot_args=scenario.robot_args(),
     )
     progress = _ProgressLine(quiet)
@@ -120,28 +108,11 @@ def run_scenario(
         wall_seconds=time.monotonic() - started,
         command=config.command,
         live_method=config.live_method,
+        live_params=config.live_params,
         methods=methods,
     )
     if config.figures:
-        title = f"{scenario.name}: {scenario.world} (seed {seed}, live: {outcome.live_method})"
-        figures.path_figure(
-            out_dir / "path.png",
-            result.world_map,
-            result.path,
-            outcome.live_times,
-            outcome.truth_times,
-            title,
-        )
-        figures.features_figure(
-            out_dir / "features.png",
-            list(outcome.header.features),
-            outcome.frames,
-            outcome.candidates,
-            outcome.live_times,
-            outcome.truth_times,
-            config.margin,
-            title,
-        )
+        _draw(outcome, out_dir, config.margin)
     report.write_json(outcome, out_dir)
     (out_dir / "report.md").write_text(report.scenario_markdown(outcome))
     live = outcome.method(outcome.live_method).score
@@ -162,6 +133,30 @@ def run_scenario(
     return outcome
 
 
+def _draw(outcome: RunReport, out_dir: Path, margin: float) -> None:
+    """``path.png`` and ``features.png`` of one run."""
+    run, scenario = outcome.run, outcome.scenario
+    title = f"{scenario.name}: {scenario.world} (seed {outcome.seed}, live: {outcome.live_method})"
+    figures.path_figure(
+        out_dir / "path.png",
+        run.world_map,
+        run.path,
+        outcome.live_times,
+        outcome.truth_times,
+        title,
+    )
+    figures.features_figure(
+        out_dir / "features.png",
+        list(outcome.header.features),
+        outcome.frames,
+        outcome.candidates,
+        outcome.live_times,
+        outcome.truth_times,
+        margin,
+        title,
+    )
+
+
 def chosen_scenarios(config: DemoConfig) -> list[Scenario]:
     """The scenarios a (non-suite) run drives: the files given, or built-ins by name."""
     if config.files:
@@ -174,7 +169,7 @@ def chosen_scenarios(config: DemoConfig) -> list[Scenario]:
     return [builtin.get(name) for name in config.scenarios]
 
 
-def run(config: DemoConfig, stop: threading.Event) -> list[Outcome]:
+def run(config: DemoConfig, stop: threading.Event) -> list[RunReport]:
     """Run every chosen scenario once (seed ``config.seed``); for several, write ``summary.md``."""
     started = time.monotonic()
     methods = evaluation.all_methods(config.methods) if config.methods else None
