@@ -11,10 +11,14 @@ index), lifecycle events by (robot, demo, kind); one that comes again with diffe
 content (two segmenters for one robot) is reported on stderr as a CONFLICT. Missed
 samples (miss detection) are reported on stderr. Boundary k arriving
 before 1..k-1 (zenoh 1.10 can drop history a live sample overtook) makes the watcher
-fetch the cache once more, so they still print, in order.
+fetch the cache once more, so they still print, in order; a summary prints, before
+itself, each of its boundaries not printed yet (the last one's history can be lost the
+same way, with no later boundary to notice), so each boundary prints and counts once.
 
 The skills service's ``labels_key`` is watched the same way: each segment's behavior
 label prints after the boundary that closed it, a rename as one line (:mod:`services.watch_print`).
+A box the robot pushed by contact (``box_moved_key``, live only: it has no history) prints
+one ``box-moved`` line.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from typing import Any, TextIO
 import zenoh
 import zenoh.ext as zext
 
-from protocol import keys
+from protocol import cli_flags, keys
 from protocol.bus import Inbox, Throttle, alive_now, payload_of, service_name
 from protocol.errors import ApprenticeError, ProtocolError
 from protocol.events import Event, event_id
@@ -42,6 +46,7 @@ from protocol.messages import (
     MAX_PAYLOAD_BYTES,
     BehaviorRenamed,
     Boundary,
+    BoxMoved,
     DemoEvent,
     DemoSummary,
     LabelStream,
@@ -63,26 +68,26 @@ from services.watch_print import (
     HISTORY_QUIET,
     Printer,
     event_time,
+    format_box_moved,
     format_event,
     format_label,
     format_rename,
 )
 
-__all__ = ["WatchConfig", "event_id", "format_event", "format_label", "format_rename", "run"]
+__all__ = [
+    "WatchConfig",
+    "event_id",
+    "format_box_moved",
+    "format_event",
+    "format_label",
+    "format_rename",
+    "run",
+]
 
 #: The printer's old name (tests and the fuzz suite build it directly).
 _Printer = Printer
 
 log = logging.getLogger("apprentice.watch")
-
-
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows defaults, except empty ones ("None", "False", "[]") that say nothing."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        if action.default in (None, False, []):
-            return action.help or ""
-        return super()._get_help_string(action) or ""
 
 
 @dataclass(frozen=True)
@@ -152,6 +157,7 @@ def run(
             )
             subscribers.append(subscriber)
             listeners.append(subscriber.sample_miss_listener(missed(key)))
+        subscribers.append(session.declare_subscriber(keys.box_moved_key(config.robot), received))
         log.info("watching boundaries, demonstration events and labels of %s", config.robot)
         return _print_loop(
             inbox, partial(cached_boundaries, session), config, stop, deadline, out, err
@@ -198,7 +204,7 @@ def _print_loop(
     while not stop.is_set():
         now = time.monotonic()
         if history is not None and (now - last > HISTORY_QUIET or now - started > HISTORY_MAX):
-            for earlier in sorted(history, key=event_time):
+            for earlier in _in_time_order(history):
                 printer.event(earlier, now)
             history = None
         if config.count is not None and printer.boundaries >= config.count:
@@ -221,23 +227,38 @@ def _print_loop(
             )
             continue
         event = _decode(key, payload, err)
-        if isinstance(event, SegmentLabel | BehaviorRenamed):
+        if isinstance(event, BoxMoved):
+            printer.box_moved(event)
+        elif isinstance(event, SegmentLabel | BehaviorRenamed):
             printer.label(event, time.monotonic())  # held until its boundary is out
         elif event is not None and history is not None:
             history.append(event)
             last = time.monotonic()
         elif event is not None:
             printer.event(event, time.monotonic())
-    for earlier in sorted(history or [], key=event_time):  # stopped while gathering
+    for earlier in _in_time_order(history or []):  # stopped while gathering
         printer.event(earlier, time.monotonic())
     return printer.boundaries
+
+
+def _in_time_order(history: list[Event]) -> list[Event]:
+    """The history burst in time order, with each summary's boundaries beside it: one
+    whose own sample was lost on the way in still prints before the demo's end."""
+    carried = [b for e in history if isinstance(e, DemoSummary) for b in e.boundaries]
+    return sorted([*history, *carried], key=event_time)
 
 
 _WARNINGS = Throttle(log)
 
 
-def _decode(key: str, payload: bytes, err: TextIO) -> Event | SegmentLabel | BehaviorRenamed | None:
+def _decode(
+    key: str, payload: bytes, err: TextIO
+) -> Event | SegmentLabel | BehaviorRenamed | BoxMoved | None:
     try:
+        if key.endswith("/box-moved"):
+            keys.parse_box_moved_key(key)
+            moved: BoxMoved = decode(payload, BoxMoved)
+            return moved
         if key.endswith("/labels"):
             keys.parse_labels_key(key)
             label: SegmentLabel | BehaviorRenamed = decode(payload, LabelStream)
@@ -266,10 +287,11 @@ def build_parser() -> argparse.ArgumentParser:
         prog="apprentice watch",
         description="Print behavior boundaries and demonstration events (started, ended, "
         "summary with segments) as they arrive, each segment's behavior label after its "
-        "boundary and each rename, one readable line each or JSON lines. "
+        "boundary, each rename and each box the robot pushed by contact, one readable line "
+        "each or JSON lines. "
         "Joining late prints the current demonstration's history first; duplicates are "
         "dropped; missed samples are reported on stderr.",
-        formatter_class=HelpFormatter,
+        formatter_class=cli_flags.HelpFormatter,
     )
     parser.add_argument("--robot", default="r1", metavar="ID|*", help="robot to watch, or '*'")
     parser.add_argument(

@@ -2,7 +2,8 @@
 
 :class:`Printer` takes the decoded events of the boundaries and demo keys, and the
 messages of the labels key, and prints each once in the order a reader needs: a
-segment's behavior label after the boundary that closed it, a rename as one line.
+segment's behavior label after the boundary that closed it, a rename as one line, a box
+the robot pushed by contact as one line.
 """
 
 from __future__ import annotations
@@ -12,11 +13,13 @@ import sys
 from collections.abc import Callable
 from typing import Any, Protocol, TextIO
 
+from protocol.boxes import box_name
 from protocol.events import MEMORY, Event, EventId, EventLedger, conflict_text, event_id
 from protocol.labelbook import LabelBook, LabelId, Shown, label_id
 from protocol.messages import (
     BehaviorRenamed,
     Boundary,
+    BoxMoved,
     DemoEnded,
     DemoStarted,
     DemoSummary,
@@ -58,6 +61,8 @@ def format_event(event: Event) -> list[str]:
         f"t={event.t_start:.2f}-{event.t_end:.2f} s  (method {event.method}: "
         f"{event.params.describe()})"
     ]
+    if event.reason.startswith("interrupted"):  # provisional: a final one follows on resume
+        lines[0] += f"  PROVISIONAL ({event.reason}; a final summary follows if it resumes)"
     for segment in event.segments:
         lines.append(
             f"    segment {segment.index}  t={segment.t_start:.2f}-{segment.t_end:.2f} s  "
@@ -81,6 +86,18 @@ def format_rename(renamed: BehaviorRenamed) -> str:
     """``r1  behavior b3 renamed approach-red -> carry-red``."""
     was = f"{renamed.old} -> " if renamed.old else ""
     return f"{renamed.robot}  behavior {renamed.behavior} renamed {was}{renamed.name}"
+
+
+def format_box_moved(moved: BoxMoved) -> str:
+    """``r1  box-moved object.red.1 pushed 0.42 m by contact (not held), from (2.00, 2.40)
+    to (1.58, 2.41)  t=12.30 s``: a box the robot does not hold moved by contact (the
+    robot's own line, or one made of the fields when it sent none)."""
+    start, end = moved.start, moved.end
+    text = moved.message or (
+        f"{box_name(moved.object_id)} pushed {moved.distance:.2f} m by contact (not held), "
+        f"from ({start.x:.2f}, {start.y:.2f}) to ({end.x:.2f}, {end.y:.2f})"
+    )
+    return f"{moved.robot}  box-moved {text}  t={moved.t:.2f} s"
 
 
 #: The history burst is over once no event came for HISTORY_QUIET s (or after HISTORY_MAX).
@@ -137,6 +154,8 @@ class Printer:
             return
         if isinstance(event, Boundary):
             self._fill_gap(event)
+        elif isinstance(event, DemoSummary):
+            self._fill_from_summary(event)
         self._print(event)
 
     def label(self, message: SegmentLabel | BehaviorRenamed, now: float = 0.0) -> None:
@@ -192,6 +211,10 @@ class Printer:
                     self._printed[key] = (shown.label.behavior, shown.name)
                     self._write(shown.label, format_label(shown))
 
+    def box_moved(self, moved: BoxMoved) -> None:
+        """Print a box the robot pushed (one message per push: nothing to deduplicate)."""
+        self._write(moved, format_box_moved(moved))
+
     def _conflict(self, key: EventId, first: bytes, other: bytes) -> None:
         self.conflicts.append(key)
         print(
@@ -222,6 +245,17 @@ class Printer:
             if b.demo == boundary.demo and b.index < boundary.index
         ]
         for b in sorted(cached, key=lambda b: b.index):
+            self._print(b)
+
+    def _fill_from_summary(self, summary: DemoSummary) -> None:
+        """Print the summary's boundaries not printed yet, in order, before the summary.
+
+        The summary carries the very Boundary messages published before it, so one that
+        never came (its history sample overtaken by the live summary while joining: no
+        later boundary asks the cache for it, and no miss is reported) still prints, and
+        counts, once.
+        """
+        for b in sorted(summary.boundaries, key=lambda b: b.index):
             self._print(b)
 
     def _print(self, event: Event) -> None:
