@@ -369,7 +369,7 @@ def open_recording(config: OutputConfig, *, name: str) -> Recording:
             where.append(f"saving to {config.save}")
     server = None
     if config.serve:
-        server, grpc_url = serve(config)
+        server, grpc_url = serve(config.bind, config.web_port, config.grpc_port)
         sinks.append(rr.GrpcSink(grpc_url))
         # A wildcard bind is not an address a browser can open: announce loopback instead.
         host = "127.0.0.1" if config.bind in ("0.0.0.0", "::") else config.bind

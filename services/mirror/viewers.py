@@ -16,12 +16,8 @@ import threading
 import time
 from collections import deque
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from protocol.errors import ApprenticeError
-
-if TYPE_CHECKING:
-    from services.mirror.outputs import OutputConfig
 
 log = logging.getLogger("apprentice.mirror")
 
@@ -69,8 +65,8 @@ def _die_with_parent() -> None:
 SERVER_MEMORY = "512MiB"
 
 
-def serve(config: OutputConfig) -> tuple[subprocess.Popen[bytes], str]:
-    """Start Rerun's own server (gRPC and web viewer) bound to ``config.bind``.
+def serve(bind: str, web_port: int, grpc_port: int) -> tuple[subprocess.Popen[bytes], str]:
+    """Start Rerun's own server (gRPC and web viewer) bound to ``bind``.
 
     The SDK's ``serve_web_viewer`` always binds 0.0.0.0; the ``rerun`` executable binds
     both servers where it is told, so a loopback bus gets a loopback viewer. Returns the
@@ -82,9 +78,9 @@ def serve(config: OutputConfig) -> tuple[subprocess.Popen[bytes], str]:
             "--serve needs the Rerun executable 'rerun' (installed with rerun-sdk) on PATH "
             "or beside this Python; use --save FILE.rrd instead"
         )
-    check_viewer_ports(config.bind, config.web_port, config.grpc_port)
-    argv = [exe, "--serve-web", "--bind", config.bind, "--port", str(config.grpc_port)]
-    argv += ["--web-viewer-port", str(config.web_port), "--server-memory-limit", SERVER_MEMORY]
+    check_viewer_ports(bind, web_port, grpc_port)
+    argv = [exe, "--serve-web", "--bind", bind, "--port", str(grpc_port)]
+    argv += ["--web-viewer-port", str(web_port), "--server-memory-limit", SERVER_MEMORY]
     proc = subprocess.Popen(
         argv,
         stdin=subprocess.DEVNULL,
@@ -94,7 +90,7 @@ def serve(config: OutputConfig) -> tuple[subprocess.Popen[bytes], str]:
     )
     said: deque[str] = deque(maxlen=20)  # its last lines, for an error; drained for ever
     threading.Thread(target=_drain, args=(proc, said), daemon=True).start()
-    host = "127.0.0.1" if config.bind in ("0.0.0.0", "::") else config.bind
+    host = "127.0.0.1" if bind in ("0.0.0.0", "::") else bind
     deadline = time.monotonic() + SERVER_START
     while time.monotonic() < deadline:
         if proc.poll() is not None:
@@ -102,8 +98,8 @@ def serve(config: OutputConfig) -> tuple[subprocess.Popen[bytes], str]:
             text = " | ".join(said)[-500:]
             raise ApprenticeError(f"the Rerun viewer server exited with {proc.returncode}: {text}")
         try:
-            with socket.create_connection((host, config.grpc_port), timeout=0.5):
-                return proc, f"rerun+http://{host}:{config.grpc_port}/proxy"
+            with socket.create_connection((host, grpc_port), timeout=0.5):
+                return proc, f"rerun+http://{host}:{grpc_port}/proxy"
         except OSError:
             time.sleep(0.1)
     proc.kill()

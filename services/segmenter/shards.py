@@ -41,20 +41,37 @@ import logging
 import threading
 import time
 from collections.abc import Iterable
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import zenoh
 import zenoh.ext as zext
 
 from protocol import keys
-from protocol.bus import ADV_PUB, Inbox, Presence, payload_of
+from protocol.bus import ADV_PUB, Inbox, Presence, Throttle, WriterGuard, payload_of
 from protocol.errors import KeyFormatError
 from protocol.messages import MAX_PAYLOAD_BYTES
-
-if TYPE_CHECKING:  # the service imports this module; only its types are needed here
-    from services.segmenter.service import _Item, _Service
+from services.segmenter.replay import Item
 
 log = logging.getLogger("apprentice.segmenter.shards")
+
+
+class Served(Protocol):
+    """What a shard drives of the segmenter's processing side (``service._Service``)."""
+
+    throttle: Throttle
+    guard: WriterGuard
+
+    @property
+    def trackers(self) -> dict[str, Any]: ...
+
+    def tracker(self, robot: str, now: float | None = None) -> Any: ...
+
+    def handle(self, item: Item, now: float) -> None: ...
+
+    def tick(self, now: float, sources: frozenset[str] | None = None) -> None: ...
+
+    def forget(self, robot: str) -> None: ...
+
 
 #: How often the worker drains the robots' channels, seconds (adds at most this to lag).
 DRAIN = 0.01
@@ -152,7 +169,7 @@ def describe(served: dict[str, str]) -> str:
 class Feeds:
     """One advanced subscriber per served robot, each with a channel the worker drains."""
 
-    def __init__(self, session: zenoh.Session, inbox: Inbox[_Item], service: _Service) -> None:
+    def __init__(self, session: zenoh.Session, inbox: Inbox[Item], service: Served) -> None:
         self._session = session
         self._inbox = inbox
         self._service = service
@@ -197,9 +214,9 @@ class Feeds:
         for robot in list(self._feeds):
             self.close(robot)
 
-    def drain(self) -> list[tuple[str, _Item]]:
+    def drain(self) -> list[tuple[str, Item]]:
         """Every sample waiting in the channels, as ``(robot, item)`` (oversized refused)."""
-        items: list[tuple[str, _Item]] = []
+        items: list[tuple[str, Item]] = []
         for robot, (key, _, _, channel) in self._feeds.items():
             while (sample := channel.try_recv()) is not None:
                 payload = payload_of(sample, MAX_PAYLOAD_BYTES)
@@ -262,7 +279,7 @@ class Shard:
         self._token.undeclare()
 
 
-def rebalance(shard: Shard, feeds: Feeds, service: _Service, now: float) -> None:
+def rebalance(shard: Shard, feeds: Feeds, service: Served, now: float) -> None:
     """Drop the robots another shard owns; take the owned ones no other session writes."""
     mine = shard.mine()
     on_bus = shard.robots.alive()
@@ -287,8 +304,8 @@ def rebalance(shard: Shard, feeds: Feeds, service: _Service, now: float) -> None
 def serve(
     session: zenoh.Session,
     name: str,
-    service: _Service,
-    inbox: Inbox[_Item],
+    service: Served,
+    inbox: Inbox[Item],
     stop: threading.Event,
 ) -> None:
     """Run shard ``name`` of the segmenter until ``stop`` is set; undeclares what it made."""

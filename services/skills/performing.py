@@ -2,7 +2,7 @@
 
 The teacher names a task model saved in the store (``STORE/tasks/<name>.json``, as
 ``apprentice skills task ... --out STORE/tasks/NAME.json`` writes it). The service runs
-it on the live robot through :func:`services.skills.perform.drive` (the one entry into
+it on the live robot through :func:`services.skills.driving.drive` (the one entry into
 the perform code) in a thread of its own, and publishes how it goes on
 ``performance_key`` as :class:`PerformanceStatus`: started, each step as it begins, then
 done, failed or stopped. One performance at a time; ``stop`` ends the one running.
@@ -34,6 +34,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
+from services.skills.driving import drive
 from services.skills.task import Task, load_task
 
 log = logging.getLogger("apprentice.skills")
@@ -161,10 +162,6 @@ class Performer:
         self._publisher.put(encode(status), encoding=JSON)
 
     def _perform(self, name: str, task: Task, run: int, stop: threading.Event) -> None:
-        # perform.py imports the skills service (for its in-process trials), which imports
-        # this module: imported here to break the cycle.
-        from services.skills.perform import drive
-
         steps = len(task.steps)
         head: dict[str, Any] = {"robot": self.robot, "run": run, "task": name, "steps": steps}
         demo_name = f"perform-{name}-{run}"[:64]
