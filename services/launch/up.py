@@ -33,6 +33,7 @@ from services.launch.supervisor import ChildSpec, RestartPolicy, Supervisor
 from services.launch.up_config import UpConfig
 from services.launch.up_flags import build_parser, config_from_args
 from services.logs import setup_logging
+from services.mirror.viewers import check_viewer_ports
 from services.segmenter import shards
 from services.segmenter.params import params_from_args
 
@@ -239,9 +240,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     config = config_from_args(args)
     stop = stop_event()
     if config.serve:  # a busy viewer port fails now, not after the mirror's restarts
-        # Imported here: the mirror's outputs load the Rerun SDK, needed only with --serve.
-        from services.mirror.outputs import check_viewer_ports
-
         try:
             check_viewer_ports(config.bind, config.web_port, config.grpc_port)
         except ApprenticeError as exc:

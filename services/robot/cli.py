@@ -182,6 +182,7 @@ def config_from_args(args: argparse.Namespace) -> RobotConfig:
 
 def run(session: Any, config: RobotConfig, stop: Any) -> None:
     """Run the robot of ``config`` on ``session`` until ``stop`` is set (MuJoCo loads here)."""
+    # Imported here: the service loads MuJoCo, not needed for --help or a bad flag.
     from services.robot.service import run as run_service
 
     run_service(session, config, stop)

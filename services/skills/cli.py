@@ -12,6 +12,11 @@ Subcommands:
 - ``export DEMO...``: LeRobot v3 dataset (``--lerobot DIR``) and MCAP (``--mcap DIR``);
 - ``rename BEHAVIOR NAME``: rename a behavior, through the running service (or in a
   store's file with ``--store`` when none runs).
+
+Each subcommand imports its modules inside its function (marked "start-up"): measured
+``import services.skills.cli`` alone 0.10-0.15 s CPU, with every subcommand's modules
+imported at the top 0.34-0.46 s (numpy, Zenoh, the segmenter, the exporters), paid by
+``--help`` and by every bad flag.
 """
 
 from __future__ import annotations
@@ -52,7 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--robot", default="r1", help="robot id")
     serve.add_argument("--store", type=Path, default=DEFAULT_STORE, help="repertoire folder")
     serve.add_argument("--rate", type=float, default=10.0, help="track rate, Hz")
-    from services.skills.repertoire import THRESHOLD
+    from services.skills.repertoire import THRESHOLD  # start-up: numpy, for one default
 
     serve.add_argument(
         "--threshold",
@@ -141,6 +146,7 @@ def main(argv: Sequence[str]) -> int:
 
 
 def _serve(args: argparse.Namespace) -> int:
+    # start-up (module docstring): only this subcommand's modules load
     from services.skills.service import SkillsConfig, run
 
     config = SkillsConfig(
@@ -153,6 +159,7 @@ def _serve(args: argparse.Namespace) -> int:
 
 
 def _teach(args: argparse.Namespace) -> int:
+    # start-up (module docstring): only this subcommand's modules load
     from services.demo.scenario import builtin
     from services.segmenter.methods import METHODS
     from services.skills.teach import resolve, teach
@@ -180,6 +187,7 @@ def _teach(args: argparse.Namespace) -> int:
 
 
 def _purity(store: Path) -> int:
+    # start-up (module docstring): only this subcommand's modules load
     from services.skills.purity import purity
     from services.skills.repertoire import Repertoire
     from services.skills.teach import load_truth
@@ -201,6 +209,7 @@ def _purity(store: Path) -> int:
 
 
 def _show(store: Path) -> int:
+    # start-up (module docstring): only this subcommand's modules load
     from services.skills.coverage import read_refusals
     from services.skills.repertoire import Repertoire
 
@@ -215,6 +224,7 @@ def _show(store: Path) -> int:
 
 
 def _task(args: argparse.Namespace) -> int:
+    # start-up (module docstring): only this subcommand's modules load
     from services.skills.repertoire import Repertoire
     from services.skills.task import build_task, load_task, save_task
 
@@ -235,6 +245,7 @@ def _task(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
+    # start-up (module docstring): only this subcommand's modules load
     from services.skills.export import export_lerobot
     from services.skills.export_mcap import export_mcap
     from services.skills.repertoire import Repertoire
@@ -259,7 +270,7 @@ def _export(args: argparse.Namespace) -> int:
 
 def _rename(args: argparse.Namespace) -> int:
     if args.store is not None:
-        from services.skills.repertoire import Repertoire
+        from services.skills.repertoire import Repertoire  # start-up (module docstring)
 
         repertoire = Repertoire.load(args.store / "repertoire.json")
         if not repertoire.path or not repertoire.path.exists():

@@ -27,7 +27,7 @@ from protocol.messages import LabelStream, SegmentLabel, decode
 from protocol.session import ZenohOptions, open_session
 from services.demo.runner.script import scenario_places
 from services.demo.runner.teacher import TeacherConfig, run_teacher
-from services.demo.scenario import builtin
+from services.demo.scenario import builtin, schema
 from services.demo.scenario.model import Scenario
 from services.demo.truth import TeacherResult
 from services.launch import orchestrate
@@ -52,8 +52,6 @@ class Taught:
 def resolve(name: str) -> Scenario:
     """A built-in scenario by name, or a scenario file (``*.toml``) by path."""
     if name.endswith(".toml"):
-        from services.demo.scenario import schema
-
         return schema.load(Path(name))
     return builtin.get(name)
 
