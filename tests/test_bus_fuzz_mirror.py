@@ -42,7 +42,7 @@ from protocol.messages import (
     encode,
 )
 from services.mirror.core import Mirror
-from services.mirror.inbox import Inbox
+from services.mirror.inbox import EventRings
 from services.mirror.maps import MapFetcher
 from services.mirror.outputs import OutputConfig, open_recording
 from services.mirror.readback import Row, latest, read_rrd, series
@@ -114,7 +114,7 @@ def test_the_mirror_survives_the_flood_and_still_draws_exactly(
     save = tmp_path / "fuzz.rrd"
     recording = open_recording(OutputConfig(save=save, max_mb=4, keep=3), name="fuzz")
     mirror = Mirror(recording.stream, ())  # a '*' mirror
-    inbox = Inbox()
+    inbox = EventRings()
     maps = MapFetcher(session, inbox)  # not started: the flood brings the maps itself
     worker = _Worker(mirror, maps, session)
     handlers = {kind: sample_handler(inbox, kind) for kind in MESSAGE_TYPES}
@@ -188,7 +188,7 @@ def test_the_mirror_survives_the_flood_and_still_draws_exactly(
 ABSURD_RSS_LIMIT = 150 << 20
 
 
-def demo(worker: _Worker, inbox: Inbox, t0: float) -> None:
+def demo(worker: _Worker, inbox: EventRings, t0: float) -> None:
     """A clean 9 s demonstration of r1 from ``t0``: states at 20 Hz along y = 1 at
     0.5 m/s, frames at 10 Hz, and one boundary at ``t0 + 5`` (drawn at x = 2.5)."""
     spec = FeatureSpec(name="wall.left", unit="m", low=0.0, high=5.0)

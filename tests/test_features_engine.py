@@ -25,7 +25,7 @@ from protocol.messages import (
     Scan,
     WorldMap,
 )
-from services.features.engine import FeatureEngine, Output
+from services.features.engine import FeatureEngine, FeatureMessage
 from services.features.registry import UnknownFeatureError
 
 WORLD = WorldMap(
@@ -62,7 +62,7 @@ def state(t: float, holding: str | None = None) -> RobotState:
     )
 
 
-def frames(outputs: list[Output]) -> list[FeatureFrame]:
+def frames(outputs: list[FeatureMessage]) -> list[FeatureFrame]:
     return [o for o in outputs if isinstance(o, FeatureFrame)]
 
 
@@ -73,7 +73,7 @@ def detections(t: float, *seen: tuple[str, float]) -> Detections:
     return Detections(robot="r1", t=t, objects=objects)
 
 
-def tick(engine: FeatureEngine, t: float, **kw: float) -> list[Output]:
+def tick(engine: FeatureEngine, t: float, **kw: float) -> list[FeatureMessage]:
     """One robot tick in the robot's order: state, detections (nothing seen), scan."""
     return (
         engine.on_state(state(t))
@@ -250,7 +250,7 @@ def test_each_frame_pairs_messages_of_its_own_tick_in_any_arrival_order(
     # next tick may come before this tick's scan, or after it.
     e = FeatureEngine(robot="r1", rate=10.0, log_dir=tmp_path, select=("object.red.1",))
     e.set_map(WORLD)
-    out: list[Output] = []
+    out: list[FeatureMessage] = []
     out += e.on_state(state(0.1)) + e.on_detections(detections(0.1, ("red-1", 3.0)))
     out += e.on_state(state(0.2)) + e.on_detections(detections(0.2, ("red-1", 2.9)))
     out += e.on_scan(scan(0.1))  # 0.2's detections are already in: 0.1 still gets its own

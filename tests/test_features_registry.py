@@ -22,8 +22,8 @@ from protocol.messages import (
 from services.features import laser
 from services.features.registry import (
     STATIC_FEATURES,
+    FrameInputs,
     Registry,
-    Snapshot,
     UnknownFeatureError,
     object_feature_name,
 )
@@ -99,7 +99,7 @@ def values(
     det: Detections | None = None,
     t: float = 1.0,
 ) -> dict[str, float | None]:
-    snap = Snapshot(t=t, state=st, scan=scan, detections=det, world=WORLD)
+    snap = FrameInputs(t=t, state=st, scan=scan, detections=det, world=WORLD)
     return REGISTRY.evaluate(REGISTRY.names, snap, period=0.1)
 
 

@@ -31,7 +31,7 @@ from protocol.messages import (
 from services.mirror.blueprint import build_blueprint
 from services.mirror.core import Mirror
 from services.mirror.history import PoseHistory, SeriesHistory
-from services.mirror.inbox import Inbox
+from services.mirror.inbox import EventRings
 from services.mirror.readback import Row, latest, read_rrd, series
 
 SPECS = [
@@ -332,7 +332,7 @@ def test_series_history_finds_the_nearest_valid_value() -> None:
 
 
 def test_inbox_keeps_every_event_and_the_newest_sensor_samples() -> None:
-    inbox = Inbox()
+    inbox = EventRings()
     inbox.put("boundaries", "k/b", b"1")
     for i in range(5):
         inbox.put_ring("scan", "k/scan", i)

@@ -40,19 +40,19 @@ from protocol.messages import (
 from services.features.assembly import TICK_SLACK as _TICK_SLACK
 from services.features.assembly import Tick, TickAssembler
 from services.features.recording import DemoIds, Recording
-from services.features.registry import Registry, Snapshot, UnknownFeatureError
+from services.features.registry import FrameInputs, Registry, UnknownFeatureError
 
 log = logging.getLogger("apprentice.features")
 
-Output = FeatureFrame | FeatureSpecs | DemoStarted | DemoEnded
+FeatureMessage = FeatureFrame | FeatureSpecs | DemoStarted | DemoEnded
 
 
 @dataclass
-class Outcome:
+class CommandResult:
     """A command's reply and what to publish because of it."""
 
     reply: CommandReply
-    outputs: list[Output] = field(default_factory=list)
+    outputs: list[FeatureMessage] = field(default_factory=list)
 
 
 class FeatureEngine:
@@ -97,7 +97,7 @@ class FeatureEngine:
 
     # --- inputs -----------------------------------------------------------------------------
 
-    def set_map(self, world_map: WorldMap) -> list[Output]:
+    def set_map(self, world_map: WorldMap) -> list[FeatureMessage]:
         """Build the registry for ``world_map`` and apply the start-up selection.
 
         Raises :class:`UnknownFeatureError` when the start-up selection names a feature
@@ -114,7 +114,7 @@ class FeatureEngine:
             len(registry.names),
             ", ".join(self.selected),
         )
-        outputs: list[Output] = [self.specs()]
+        outputs: list[FeatureMessage] = [self.specs()]
         if self._early_tick is not None:
             # A --max-speed robot may be holding back for our first frame: make it from
             # the tick that came before the map rather than wait for one that won't come.
@@ -122,17 +122,17 @@ class FeatureEngine:
             self._early_tick = None
         return outputs
 
-    def on_state(self, state: RobotState, now: float = 0.0) -> list[Output]:
+    def on_state(self, state: RobotState, now: float = 0.0) -> list[FeatureMessage]:
         """A robot state arrived (``now``: wall seconds, for the wait on late messages)."""
         return self._frames(self._assembler.add_state(state, now))
 
-    def on_detections(self, detections: Detections, now: float = 0.0) -> list[Output]:
+    def on_detections(self, detections: Detections, now: float = 0.0) -> list[FeatureMessage]:
         """Camera detections arrived."""
         return self._frames(self._assembler.add_detections(detections, now))
 
-    def on_scan(self, scan: Scan, now: float = 0.0) -> list[Output]:
+    def on_scan(self, scan: Scan, now: float = 0.0) -> list[FeatureMessage]:
         """A scan arrived: its tick's frame comes once that tick's state and detections are in."""
-        outputs: list[Output] = []
+        outputs: list[FeatureMessage] = []
         t = scan.t
         if self._last_scan_t is not None and t <= self._last_scan_t + _TICK_SLACK:
             if t >= self._last_scan_t - _TICK_SLACK:
@@ -154,25 +154,25 @@ class FeatureEngine:
         self._last_scan_t = t
         return outputs + self._frames(self._assembler.add_scan(scan, now))
 
-    def poll(self, now: float) -> list[Output]:
+    def poll(self, now: float) -> list[FeatureMessage]:
         """Frames of ticks that waited ``max_wait`` wall seconds for a message, and frames a
         failed log took again (call often)."""
-        written: list[Output] = list(self._recording.retry()) if self._recording else []
+        written: list[FeatureMessage] = list(self._recording.retry()) if self._recording else []
         return written + self._frames(self._assembler.poll(now))
 
-    def _frames(self, ticks: list[Tick]) -> list[Output]:
-        outputs: list[Output] = []
+    def _frames(self, ticks: list[Tick]) -> list[FeatureMessage]:
+        outputs: list[FeatureMessage] = []
         for tick in ticks:
             outputs += self._frame(tick)
         return outputs
 
-    def _frame(self, tick: Tick) -> list[Output]:
+    def _frame(self, tick: Tick) -> list[FeatureMessage]:
         if self.registry is None or self._world is None:
             self._early_tick = tick
             return []
-        outputs: list[Output] = []
+        outputs: list[FeatureMessage] = []
         t = tick.scan.t
-        snapshot = Snapshot(
+        snapshot = FrameInputs(
             t=t, state=tick.state, scan=tick.scan, detections=tick.detections, world=self._world
         )
         values = self.registry.evaluate(self.selected, snapshot, period=self.period)
@@ -199,7 +199,7 @@ class FeatureEngine:
 
     # --- commands ---------------------------------------------------------------------------
 
-    def command_features(self, command: FeaturesCommand) -> Outcome:
+    def command_features(self, command: FeaturesCommand) -> CommandResult:
         """Change the selection; refused mid-demonstration or for unknown names."""
         if self.registry is None:
             return self._refuse(self._waiting(), retryable=True)
@@ -215,9 +215,9 @@ class FeatureEngine:
         changed = names != self.selected
         self.selected = names
         log.info("selected features: %s", ", ".join(names))
-        return Outcome(CommandReply(accepted=True), [self.specs()] if changed else [])
+        return CommandResult(CommandReply(accepted=True), [self.specs()] if changed else [])
 
-    def command_demo(self, command: DemoCommand) -> Outcome:
+    def command_demo(self, command: DemoCommand) -> CommandResult:
         """Start or stop a demonstration; start while recording or stop while idle is refused."""
         if command.action == "start":
             return self._start(command)
@@ -226,9 +226,9 @@ class FeatureEngine:
         demo = self.demo
         outputs = self._end_recording()
         outputs.append(self.specs())
-        return Outcome(CommandReply(accepted=True, demo=demo), outputs)
+        return CommandResult(CommandReply(accepted=True, demo=demo), outputs)
 
-    def close(self) -> list[Output]:
+    def close(self) -> list[FeatureMessage]:
         """End the recording in progress, if any (the service is stopping)."""
         if self._recording is None:
             return []
@@ -248,7 +248,7 @@ class FeatureEngine:
 
     # --- internals --------------------------------------------------------------------------
 
-    def _start(self, command: DemoCommand) -> Outcome:
+    def _start(self, command: DemoCommand) -> CommandResult:
         if self._recording is not None:
             return self._refuse(
                 f"demonstration {self.demo} is already being recorded: stop it first",
@@ -282,7 +282,7 @@ class FeatureEngine:
         self._ids.take(demo)
         self.selected = names
         log.info("%s started (%s), recording %s", demo, command.name or "unnamed", ", ".join(names))
-        outputs: list[Output] = [self.specs()]
+        outputs: list[FeatureMessage] = [self.specs()]
         # Announce now, not at the first frame: a --max-speed robot with nothing queued
         # does not advance, and a teacher waits for DemoStarted before queueing its script.
         # Inputs are handled in arrival order, so the next tick due is exactly the time
@@ -290,7 +290,7 @@ class FeatureEngine:
         self._recording.started_t = self._first_tick()
         if self._recording.started_t is not None:
             outputs.append(self._started(self._recording))
-        return Outcome(CommandReply(accepted=True, demo=demo), outputs)
+        return CommandResult(CommandReply(accepted=True, demo=demo), outputs)
 
     def _first_tick(self) -> float | None:
         """The time of the next frame, if the robot has been heard from."""
@@ -309,11 +309,11 @@ class FeatureEngine:
             seq=self._seq if seq is None else seq,
         )
 
-    def _end_recording(self) -> list[Output]:
+    def _end_recording(self) -> list[FeatureMessage]:
         recording = self._recording
         assert recording is not None
         self._recording = None
-        outputs: list[Output] = list(recording.retry())  # a last chance for waiting frames
+        outputs: list[FeatureMessage] = list(recording.retry())  # a last chance for waiting frames
         if recording.started_t is None:
             # Stopped before the robot was ever heard from: announce both ends so every
             # listener sees a started/ended pair.
@@ -340,10 +340,14 @@ class FeatureEngine:
             f"--robot {self.robot}' running?"
         )
 
-    def _refuse(self, reason: str, *, demo: str | None = None, retryable: bool = False) -> Outcome:
+    def _refuse(
+        self, reason: str, *, demo: str | None = None, retryable: bool = False
+    ) -> CommandResult:
         # A teacher polls until the map is in: that refusal only at DEBUG, the map
         # fetcher already says what the service is waiting for.
         # A flood of bad commands: one line, then at most one per 10 s with a count.
         level = logging.DEBUG if self.registry is None else logging.INFO
         self._refusals.warn("refused", f"refused: {reason}", level=level)
-        return Outcome(CommandReply(accepted=False, reason=reason, demo=demo, retryable=retryable))
+        return CommandResult(
+            CommandReply(accepted=False, reason=reason, demo=demo, retryable=retryable)
+        )

@@ -12,7 +12,7 @@ from zenoh.ext import CacheConfig, MissDetectionConfig, declare_advanced_publish
 from protocol import keys
 from protocol.messages import DemoEnded, DemoStarted, FeatureFrame, FeatureSpecs, encode
 from protocol.session import JSON
-from services.features.engine import Output
+from services.features.engine import FeatureMessage
 from services.features.recording import write_ended
 
 #: Frames kept for late joiners: an hour of demonstration at 10 Hz.
@@ -46,7 +46,7 @@ class Publishers:
         self.demo = declare(keys.demo_key(robot), DEMO_HISTORY)
         self.all = (self.frames, self.specs, self.demo)
 
-    def publish(self, outputs: Sequence[Output], *, mark: bool = True) -> None:
+    def publish(self, outputs: Sequence[FeatureMessage], *, mark: bool = True) -> None:
         """Put each output on its key, in order.
 
         A demonstration's start and end go in band on the frames key (its first and last

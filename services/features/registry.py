@@ -1,7 +1,7 @@
 """The feature registry: every salient feature a teacher can choose, and how to compute it.
 
 A feature is a :class:`FeatureSpec` (name, unit, declared range, description) and a
-function from the latest :class:`Snapshot` to a float or ``None`` ("no valid data").
+function from the latest :class:`FrameInputs` to a float or ``None`` ("no valid data").
 Adding one is a small function and a line in :data:`STATIC_FEATURES`; features that
 depend on the world (one per box) are made in :meth:`Registry.for_map`.
 
@@ -56,7 +56,7 @@ class UnknownFeatureError(ApprenticeError):
 
 
 @dataclass(frozen=True)
-class Snapshot:
+class FrameInputs:
     """The robot's latest messages at frame time ``t`` (sim seconds), and the world map.
 
     Inside a feature function every message present is fresh: :meth:`Registry.evaluate`
@@ -70,7 +70,7 @@ class Snapshot:
     world: WorldMap
 
 
-FeatureFn = Callable[[Snapshot], float | None]
+FeatureFn = Callable[[FrameInputs], float | None]
 
 
 @dataclass(frozen=True)
@@ -90,34 +90,34 @@ class Feature:
 # --- the features ------------------------------------------------------------------------
 
 
-def wall_left(snap: Snapshot) -> float | None:
+def wall_left(snap: FrameInputs) -> float | None:
     """Clearance to the nearest wall within +-20 degrees of the robot's left."""
     return laser.clearance(snap.scan, "left") if snap.scan else None
 
 
-def wall_right(snap: Snapshot) -> float | None:
+def wall_right(snap: FrameInputs) -> float | None:
     """Clearance to the nearest wall within +-20 degrees of the robot's right."""
     return laser.clearance(snap.scan, "right") if snap.scan else None
 
 
-def wall_front(snap: Snapshot) -> float | None:
+def wall_front(snap: FrameInputs) -> float | None:
     """Clearance from the front bumper to the nearest wall within +-20 degrees ahead."""
     return laser.clearance(snap.scan, "front") if snap.scan else None
 
 
-def gripper_holding(snap: Snapshot) -> float | None:
+def gripper_holding(snap: FrameInputs) -> float | None:
     """1 while the gripper holds a box, 0 while it holds nothing."""
     if snap.state is None:
         return None
     return 1.0 if snap.state.gripper.holding else 0.0
 
 
-def robot_speed(snap: Snapshot) -> float | None:
+def robot_speed(snap: FrameInputs) -> float | None:
     """Forward speed, m/s (negative when reversing)."""
     return snap.state.v if snap.state else None
 
 
-def robot_turn_rate(snap: Snapshot) -> float | None:
+def robot_turn_rate(snap: FrameInputs) -> float | None:
     """Turn rate, rad/s (counter-clockwise positive)."""
     return snap.state.omega if snap.state else None
 
@@ -167,7 +167,7 @@ def object_feature(obj: MapObject) -> Feature:
     """The distance-to-``obj`` feature: what the camera reports, null while not in view."""
     object_id = obj.object_id
 
-    def distance(snap: Snapshot) -> float | None:
+    def distance(snap: FrameInputs) -> float | None:
         if snap.detections is None:
             return None
         for seen in snap.detections.objects:
@@ -230,14 +230,14 @@ class Registry:
         return chosen
 
     def evaluate(
-        self, names: Sequence[str], snapshot: Snapshot, *, period: float
+        self, names: Sequence[str], snapshot: FrameInputs, *, period: float
     ) -> dict[str, float | None]:
         """The value of each feature in ``names`` at ``snapshot.t``, frames ``period`` s apart."""
         fresh = fresh_only(snapshot, max_age=STALE_PERIODS * period)
         return {name: self._value(self._features[name], fresh) for name in names}
 
     @staticmethod
-    def _value(feature: Feature, snapshot: Snapshot) -> float | None:
+    def _value(feature: Feature, snapshot: FrameInputs) -> float | None:
         value = feature.compute(snapshot)
         if value is None or not math.isfinite(value):
             return None
@@ -247,7 +247,7 @@ class Registry:
         return max(spec.low, float(value))
 
 
-def fresh_only(snapshot: Snapshot, *, max_age: float) -> Snapshot:
+def fresh_only(snapshot: FrameInputs, *, max_age: float) -> FrameInputs:
     """``snapshot`` with every message more than ``max_age`` from ``t`` set to ``None``.
 
     Older is stale; newer can only come from another clock (a restarted robot) and is

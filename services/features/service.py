@@ -37,7 +37,7 @@ from protocol.messages import (
     encode,
 )
 from protocol.session import JSON
-from services.features.engine import FeatureEngine, Outcome, Output
+from services.features.engine import CommandResult, FeatureEngine, FeatureMessage
 from services.features.gates import StartLimiter, TimeGate
 from services.features.publishers import Publishers
 from services.features.recovery import recover_open_logs
@@ -200,7 +200,7 @@ def _handle(
     limiter: StartLimiter | None = None,
     throttle: Throttle | None = None,
     gate: TimeGate | None = None,
-) -> list[Output]:
+) -> list[FeatureMessage]:
     """Apply one inbox item to the engine; a malformed payload is logged and dropped."""
     if kind == "map":
         return engine.set_map(item)
@@ -238,7 +238,7 @@ def _serve(
     query: zenoh.Query,
     limiter: StartLimiter | None = None,
     now: float = 0.0,
-) -> list[Output]:
+) -> list[FeatureMessage]:
     """Answer one command query and return what the engine wants published."""
     with query:
         payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -248,7 +248,7 @@ def _serve(
             _MALFORMED.warn(
                 f"malformed/{command}", f"refused a malformed command on {query.key_expr}: {exc}"
             )
-            outcome = Outcome(CommandReply(accepted=False, reason=str(exc)))
+            outcome = CommandResult(CommandReply(accepted=False, reason=str(exc)))
         else:
             if isinstance(message, DemoCommand):
                 outcome = _demo(engine, message, limiter, now)
@@ -263,12 +263,12 @@ def _serve(
 
 def _demo(
     engine: FeatureEngine, command: DemoCommand, limiter: StartLimiter | None, now: float
-) -> Outcome:
+) -> CommandResult:
     """A demonstration command, starts limited in rate (see :class:`StartLimiter`)."""
     if command.action == "start" and limiter is not None and engine.demo is None:
         wait = limiter.wait(now)
         if wait > 0:
-            return Outcome(
+            return CommandResult(
                 CommandReply(
                     accepted=False,
                     reason=f"too many demonstrations started: at most {limiter.limit} per "

@@ -36,7 +36,7 @@ MAX_EVENT_BYTES = 256 << 20
 MAX_RINGS = 3 * 256
 
 
-class Inbox:
+class EventRings:
     """A FIFO of events plus ring buffers of sensor samples, with a wake-up for the worker.
 
     Everything is bounded before it is stored: the FIFO by count and bytes (a full FIFO

@@ -16,7 +16,7 @@ import zenoh
 from protocol.bus import Throttle, fetch_map
 from protocol.keys import map_key
 from protocol.messages import WorldMap
-from services.mirror.inbox import Inbox
+from services.mirror.inbox import EventRings
 
 log = logging.getLogger("apprentice.mirror")
 
@@ -27,7 +27,7 @@ class MapFetcher:
     def __init__(
         self,
         session: zenoh.Session,
-        inbox: Inbox,
+        inbox: EventRings,
         *,
         retry: float = 1.0,
         timeout: float = 2.0,

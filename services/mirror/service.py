@@ -2,7 +2,7 @@
 
 ``run(session, config, stop)`` declares the subscriptions and a liveliness token
 (serving ``*``: one per robot drawn, like the segmenter), then its own thread is the one
-worker that decodes and logs; Zenoh callbacks only store payloads in an :class:`Inbox`.
+worker that decodes and logs; Zenoh callbacks only store payloads in an :class:`EventRings`.
 Each subscription's callback runs on its own thread, so messages of different keys can
 arrive in any order: markers wait for the frames of their time, squares for the poses.
 
@@ -44,7 +44,7 @@ from protocol.messages import (
     decode,
 )
 from services.mirror.core import Mirror
-from services.mirror.inbox import RING_DEPTH, Inbox, Item
+from services.mirror.inbox import RING_DEPTH, EventRings, Item
 from services.mirror.maps import MapFetcher
 from services.mirror.outputs import OutputConfig, open_recording
 
@@ -201,7 +201,7 @@ def run(
     if recording.web_url:
         print(f"Rerun web viewer: {recording.web_url}", flush=True)
     mirror = Mirror(recording.stream, () if robot == keys.ANY_ROBOT else (robot,))
-    inbox = Inbox()
+    inbox = EventRings()
     maps = MapFetcher(session, inbox, retry=config.map_retry, timeout=config.map_timeout)
     every_robot = robot == keys.ANY_ROBOT
     worker = _Worker(mirror, maps, session if every_robot else None)
@@ -241,7 +241,9 @@ def run(
         log.info("mirror stopped; recording closed")
 
 
-def _subscribe(session: zenoh.Session, robot: str, inbox: Inbox, maps: MapFetcher) -> list[Any]:
+def _subscribe(
+    session: zenoh.Session, robot: str, inbox: EventRings, maps: MapFetcher
+) -> list[Any]:
     """Declare every subscription of the mirror; returns them for undeclaring."""
     declared: list[Any] = []
     for kind, (key_of, _) in PLAIN.items():
@@ -276,7 +278,7 @@ def _subscribe(session: zenoh.Session, robot: str, inbox: Inbox, maps: MapFetche
     return declared
 
 
-def sample_handler(inbox: Inbox, kind: str) -> Callable[[zenoh.Sample], None]:
+def sample_handler(inbox: EventRings, kind: str) -> Callable[[zenoh.Sample], None]:
     """The Zenoh callback of the subscription to ``kind``: it only stores the payload
     (sensor samples in their ring, everything else in the FIFO), refusing an oversized
     one before it is copied."""
@@ -294,7 +296,7 @@ def sample_handler(inbox: Inbox, kind: str) -> Callable[[zenoh.Sample], None]:
     return on_sample
 
 
-def _on_miss(inbox: Inbox, key: str) -> Callable[[zext.Miss], None]:
+def _on_miss(inbox: EventRings, key: str) -> Callable[[zext.Miss], None]:
     """A miss listener that reports to the worker (which logs it) instead of logging here."""
 
     def on_miss(miss: zext.Miss) -> None:

@@ -11,7 +11,7 @@ from collections import deque
 
 from protocol.messages import Detections, FeatureSpec, RobotState, Scan, WorldMap
 from services.features.assembly import Tick, TickAssembler
-from services.features.registry import Registry, Snapshot
+from services.features.registry import FrameInputs, Registry
 from services.skills.track import TrackSample
 
 #: Samples kept: an hour at 10 Hz (a demonstration is cut to its own stretch when it ends).
@@ -74,7 +74,7 @@ class ContextRecorder:
         for tick in ticks:
             if tick.state is None:
                 continue  # no pose for this tick: nothing to record
-            snapshot = Snapshot(tick.scan.t, tick.state, tick.scan, tick.detections, self.world)
+            snapshot = FrameInputs(tick.scan.t, tick.state, tick.scan, tick.detections, self.world)
             values = self.registry.evaluate(self.registry.names, snapshot, period=1.0 / self.rate)
             state = tick.state
             self.samples.append(
