@@ -15,7 +15,7 @@
 # logs and Rerun recordings go to the named volume "recordings" (/data/logs,
 # /data/recordings), the skills repertoire to the named volume "skills" (/data/skills).
 #
-# The bus is authenticated and access-controlled (protocol/security.py): every container
+# The bus is authenticated and access-controlled (protocol/security/): every container
 # presents its own identity from a compose secret, made once with
 #   python3 -m protocol.security credentials deploy/secrets
 # (deploy/compose-up.sh does it). Secrets are mounted at run time, never built into the

@@ -47,7 +47,7 @@ class ZenohOptions:
     multicast: bool = True
     config_file: Path | None = None
     extra: dict[str, Any] = field(default_factory=dict)
-    #: User/password and TLS CA on a secured bus (protocol/security.py); None on loopback.
+    #: User/password and TLS CA on a secured bus (protocol/security/); None on loopback.
     security: ClientSecurity | None = None
 
 

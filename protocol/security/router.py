@@ -251,7 +251,7 @@ def router_config(*, tls: bool = False) -> str:
         "// The Zenoh router of compose.yaml: every Apprentice container is a client of it, and\n"
         "// machines elsewhere reach the bus through its published port (7447). Every client\n"
         "// authenticates (the dictionary is a compose secret); the access-control list is\n"
-        "// protocol/security.py's. Generated: python -m protocol.security router-config"
+        "// protocol/security/router.py's. Generated: python -m protocol.security router-config"
         + (" --tls" if tls else "")
         + "\n"
     )
