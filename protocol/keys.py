@@ -73,6 +73,24 @@ def _parse(key: str, *suffix: str) -> str:
         raise KeyFormatError(f"key {key!r}: {exc}") from None
 
 
+def _command_key(robot: str, command: str, commands: tuple[str, ...], what: str, *path: str) -> str:
+    """``PREFIX/<robot>/<path...>/<command>``, ``command`` one of ``commands``."""
+    if command not in commands:
+        raise KeyFormatError(f"unknown {what} {command!r}: expected one of {', '.join(commands)}")
+    return _build(robot, *path, command)
+
+
+def _parse_command_key(key: str, commands: tuple[str, ...], *path: str) -> tuple[str, str]:
+    """``(robot, command)`` of a :func:`_command_key` with this ``path``."""
+    parts = str(key).split("/")
+    if len(parts) < len(path) + 1 or parts[-1] not in commands:
+        raise KeyFormatError(
+            f"key {key!r} does not have the form {PREFIX}/<robot>/{'/'.join(path)}/<command> "
+            f"with <command> one of {', '.join(commands)}"
+        )
+    return _parse("/".join(parts[:-1]), *path), parts[-1]
+
+
 def state_key(robot: str) -> str:
     """Robot pose, velocity, gripper and navigation state (published at 20 Hz)."""
     return _build(robot, "state")
@@ -175,20 +193,12 @@ def parse_demo_key(key: str) -> str:
 
 def cmd_key(robot: str, command: str) -> str:
     """Queryable for one teacher command; ``command`` is one of :data:`COMMANDS`."""
-    if command not in COMMANDS:
-        raise KeyFormatError(f"unknown command {command!r}: expected one of {', '.join(COMMANDS)}")
-    return _build(robot, "cmd", command)
+    return _command_key(robot, command, COMMANDS, "command", "cmd")
 
 
 def parse_cmd_key(key: str) -> tuple[str, str]:
     """``(robot, command)`` of a :func:`cmd_key`."""
-    parts = str(key).split("/")
-    if len(parts) < 2 or parts[-1] not in COMMANDS:
-        raise KeyFormatError(
-            f"key {key!r} does not have the form {PREFIX}/<robot>/cmd/<command> "
-            f"with <command> one of {', '.join(COMMANDS)}"
-        )
-    return _parse("/".join(parts[:-1]), "cmd"), parts[-1]
+    return _parse_command_key(key, COMMANDS, "cmd")
 
 
 def alive_key(robot: str, service: str = "*") -> str:
@@ -282,22 +292,12 @@ def parse_repertoire_key(key: str) -> str:
 
 def skills_cmd_key(robot: str, command: str) -> str:
     """Queryable for one skills command; ``command`` is one of :data:`SKILLS_COMMANDS`."""
-    if command not in SKILLS_COMMANDS:
-        raise KeyFormatError(
-            f"unknown skills command {command!r}: expected one of {', '.join(SKILLS_COMMANDS)}"
-        )
-    return _build(robot, "skills", "cmd", command)
+    return _command_key(robot, command, SKILLS_COMMANDS, "skills command", "skills", "cmd")
 
 
 def parse_skills_cmd_key(key: str) -> tuple[str, str]:
     """``(robot, command)`` of a :func:`skills_cmd_key`."""
-    parts = str(key).split("/")
-    if len(parts) < 3 or parts[-1] not in SKILLS_COMMANDS:
-        raise KeyFormatError(
-            f"key {key!r} does not have the form {PREFIX}/<robot>/skills/cmd/<command> "
-            f"with <command> one of {', '.join(SKILLS_COMMANDS)}"
-        )
-    return _parse("/".join(parts[:-1]), "skills", "cmd"), parts[-1]
+    return _parse_command_key(key, SKILLS_COMMANDS, "skills", "cmd")
 
 
 def velocity_cmd_key(robot: str) -> str:

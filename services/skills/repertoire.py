@@ -194,13 +194,7 @@ class Repertoire:
 
     def unique_demo_id(self, wanted: str) -> str:
         """``wanted``, or ``wanted-2``, ``-3``... if a stored demonstration has that id."""
-        taken = set(self.demo_ids())
-        if wanted not in taken:
-            return wanted
-        n = 2
-        while f"{wanted}-{n}" in taken:
-            n += 1
-        return f"{wanted}-{n}"
+        return _unique_in(wanted, set(self.demo_ids()))
 
     def info(self) -> list[BehaviorInfo]:
         """The behaviors as bus messages."""
