@@ -97,9 +97,9 @@ def test_release_after_must_be_positive() -> None:
 
 
 def test_the_mirror_inbox_is_bounded_by_bytes_and_by_keys() -> None:
-    from services.mirror.inbox import Inbox as MirrorInbox
+    from services.mirror.inbox import EventRings
 
-    inbox = MirrorInbox(capacity=1000, max_bytes=1000, max_rings=2)
+    inbox = EventRings(capacity=1000, max_bytes=1000, max_rings=2)
     for _ in range(100):
         inbox.put("boundaries", "k", b"x" * 100)
     assert inbox.bytes == 1000 and inbox.overflowed == 90
