@@ -66,6 +66,10 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
         ("services/demo/cli.py", "from services.robot import translate", "internals-robot"),
         ("services/skills/cli.py", "import services.launch.up", "commands-on-top"),
         ("services/demo/scenario/model.py", "import services.demo.runner.suite", "acyclic"),
+        # The three circles the other rooms once had: the contract now covers every room.
+        ("services/mirror/viewers.py", "import services.mirror.outputs", "acyclic"),
+        ("services/segmenter/shards.py", "import services.segmenter.service", "acyclic"),
+        ("services/skills/performing.py", "import services.skills.perform", "acyclic"),
     ],
 )
 def test_a_forbidden_import_breaks_its_contract(
@@ -80,6 +84,7 @@ def test_a_forbidden_import_breaks_its_contract(
         path.write_text(original)
     assert result.returncode != 0, result.stdout
     dotted = module.removesuffix(".py").replace("/", ".")
-    # Layer and protected contracts name the module; acyclic ones the sibling package.
-    named = dotted in result.stdout or f".{dotted.split('.')[-2]} ->" in result.stdout
+    # Layer and protected contracts name the module; acyclic ones the sibling package or module.
+    siblings = (f".{part} ->" for part in dotted.split(".")[-2:])
+    named = dotted in result.stdout or any(sibling in result.stdout for sibling in siblings)
     assert "BROKEN" in result.stdout and named, result.stdout
