@@ -49,7 +49,7 @@ from protocol.messages import (
     decode,
     encode,
 )
-from protocol.session import JSON
+from protocol.session import JSON, wait_for_peers
 from services.skills import performing
 from services.skills.labeler import Labeler
 from services.skills.repertoire import THRESHOLD, Repertoire
@@ -107,19 +107,14 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
         )
 
     try:
-        labels = zext.declare_advanced_publisher(
-            session,
-            keys.labels_key(robot),
-            encoding=JSON,
-            congestion_control=zenoh.CongestionControl.BLOCK,
-            reliability=zenoh.Reliability.RELIABLE,
-            cache=zext.CacheConfig(max_samples=LABEL_HISTORY),
-            publisher_detection=True,
-            sample_miss_detection=zext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=1.0),
-        )
+        labels = _labels_publisher(session, robot)
         declared.append(labels)
         # One subscriber for the robot's keys keeps state, scan and detections in order.
         declared.append(session.declare_subscriber(keys.robot_topics_key(robot), put("robot")))
+        # A service started late (after a demonstration) must hear its history: let the
+        # peers learnt by gossip connect first, as watch does (zenoh 1.10 can otherwise miss
+        # the history of a publisher whose declaration comes in after ours).
+        wait_for_peers(session)
         history = zext.HistoryConfig(detect_late_publishers=True)
         for kind, key in (("demo", keys.demo_key(robot)), ("boundary", keys.boundaries_key(robot))):
             declared.append(
@@ -138,14 +133,13 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
         declared.append(
             performing.serve(session, robot, config.store, label_only=labeler.label_only)
         )
-        # The token last: whoever sees it can use every key the service serves.
-        declared.append(session.liveliness().declare_token(keys.alive_key(robot, "skills")))
         fetcher = threading.Thread(
             target=_fetch_map, args=(session, robot, config.map_retry, inbox, stop), daemon=True
         )
         fetcher.start()
         log.info("skills service for robot %s, repertoire %s", robot, config.repertoire_path)
         warned: dict[str, float] = {}
+        alive = False
         while not stop.is_set():
             try:
                 kind, item = inbox.get(timeout=0.05)
@@ -160,6 +154,12 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
                     if now - warned.get(key, -1e9) > 5.0:
                         warned[key] = now
                         log.warning("dropped a malformed message on %s: %s", key, exc)
+            if not alive and labeler.recorder.world is not None:
+                # The token once the map is in: whoever sees it can use every key the
+                # service serves, and the context track records from that moment (a
+                # teacher who starts on seeing it loses no sample to the map fetch).
+                declared.append(session.liveliness().declare_token(keys.alive_key(robot, "skills")))
+                alive = True
             labeler.recorder.poll(now)
             for label in labeler.poll(now):
                 labels.put(encode(label), encoding=JSON)
@@ -167,6 +167,20 @@ def run(session: zenoh.Session, config: SkillsConfig, stop: threading.Event) -> 
     finally:
         for entity in reversed(declared):
             entity.undeclare()
+
+
+def _labels_publisher(session: zenoh.Session, robot: str) -> Any:
+    """The labels key's publisher: history for late views, miss detection, reliable."""
+    return zext.declare_advanced_publisher(
+        session,
+        keys.labels_key(robot),
+        encoding=JSON,
+        congestion_control=zenoh.CongestionControl.BLOCK,
+        reliability=zenoh.Reliability.RELIABLE,
+        cache=zext.CacheConfig(max_samples=LABEL_HISTORY),
+        publisher_detection=True,
+        sample_miss_detection=zext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=1.0),
+    )
 
 
 _ROBOT_TYPES = {"state": RobotState, "scan": Scan, "detections": Detections}
